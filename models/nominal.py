@@ -1,0 +1,39 @@
+"""The nominal arm as data: paper Table 1 and the derived nominal of every model."""
+
+from __future__ import annotations
+
+import tomllib
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from calib import get_model
+from calib.parameters import from_file
+
+DATA = Path(__file__).with_name("data")
+PAPER_ARM = DATA / "paper_arm.toml"
+
+
+@lru_cache(maxsize=None)
+def _load(path: str) -> dict:
+    with open(path, "rb") as f:
+        return tomllib.load(f)
+
+
+def nominal_parameters(model: str, path: Path | str = PAPER_ARM) -> np.ndarray:
+    """Nominal parameter vector (SI) of ``model`` for the arm described in ``path``."""
+    data = _load(str(path))
+    m = get_model(model)
+    return from_file(m.parameters, data["nominal"][m.name], f"{path}: nominal.{m.name}")
+
+
+def joint_ranges(path: Path | str = PAPER_ARM) -> np.ndarray:
+    """Joint ranges (4, 2) in SI: d0 [m], theta1..3 [rad]."""
+    r = _load(str(path))["joint_ranges"]
+    return np.array([
+        np.array(r["d0_mm"]) / 1e3,
+        np.radians(r["theta1_deg"]),
+        np.radians(r["theta2_deg"]),
+        np.radians(r["theta3_deg"]),
+    ])
