@@ -43,23 +43,23 @@ def perturb(model_name: str, nominal: np.ndarray, rng: np.random.Generator,
     return np.asarray(nominal, dtype=float) + sig * rng.normal(size=m.n_params)
 
 
-def solve_ik(model_name: str, params: np.ndarray, target: np.ndarray, q0: np.ndarray,
-             joint_ranges: np.ndarray, iterations: int = 60, tol: float = 1e-13):
-    """Revolute joints solving tip(q) = target with d0 held at q0[0]; None if not reached."""
+def solve_ik(model_name: str, params: np.ndarray, targets: np.ndarray, q0: np.ndarray,
+             joint_ranges: np.ndarray, iterations: int = 40, tol: float = 1e-13):
+    """Batched IK: revolute joints solving tip(q) = target, d0 held at q0[:, 0].
+
+    targets (N, 3), q0 (N, 4). Returns (q (N, 4), ok (N,) bool: converged and within range).
+    """
     m = get_model(model_name)
     q = np.array(q0, dtype=float)
     for _ in range(iterations):
-        P, Jq = m.jacobian_joints(params, q[None])
-        e = target - P[0]
-        if np.linalg.norm(e) < tol:
-            break
-        J = Jq[0][:, 1:]
-        q[1:] += np.linalg.solve(J.T @ J + 1e-12 * np.eye(3), J.T @ e)
-    else:
-        return None
-    if np.any(q < joint_ranges[:, 0]) or np.any(q > joint_ranges[:, 1]):
-        return None
-    return q
+        P, Jq = m.jacobian_joints(params, q)
+        e = targets - P
+        J = Jq[:, :, 1:]
+        JtJ = np.einsum("nki,nkj->nij", J, J) + 1e-12 * np.eye(3)
+        q[:, 1:] += np.linalg.solve(JtJ, np.einsum("nki,nk->ni", J, e)[..., None])[..., 0]
+    err = np.linalg.norm(targets - m.tips(params, q), axis=1)
+    ok = (err < tol * 10) & np.all((q >= joint_ranges[:, 0]) & (q <= joint_ranges[:, 1]), 1)
+    return q, ok
 
 
 def sphere_touches(model_name: str, true_params: np.ndarray, centres: np.ndarray,
@@ -71,22 +71,21 @@ def sphere_touches(model_name: str, true_params: np.ndarray, centres: np.ndarray
     labels = labels or [f"S{k}" for k in range(len(centres))]
     out_labels, qs = [], []
     for k, c in enumerate(np.asarray(centres)):
-        n, tries = 0, 0
-        while n < per_sphere:
-            tries += 1
-            if tries > 200 * per_sphere:
-                raise RuntimeError(f"sphere {labels[k]} at {c} is not reachable")
-            v = rng.normal(size=3)
-            v /= np.linalg.norm(v)
-            if v[2] < min_normal_z:
-                continue
-            q0 = rng.uniform(joint_ranges[:, 0], joint_ranges[:, 1])
-            q = solve_ik(model_name, true_params, c + radius * v, q0, joint_ranges)
-            if q is None:
-                continue
-            qs.append(q)
-            out_labels.append(labels[k])
-            n += 1
+        got: list[np.ndarray] = []
+        for _ in range(20):
+            n = 4 * per_sphere
+            v = rng.normal(size=(n, 3))
+            v /= np.linalg.norm(v, axis=1)[:, None]
+            v = v[v[:, 2] >= min_normal_z]
+            q0 = rng.uniform(joint_ranges[:, 0], joint_ranges[:, 1], size=(len(v), 4))
+            q, ok = solve_ik(model_name, true_params, c + radius * v, q0, joint_ranges)
+            got += list(q[ok])
+            if len(got) >= per_sphere:
+                break
+        if len(got) < per_sphere:
+            raise RuntimeError(f"sphere {labels[k]} at {c} is not reachable")
+        qs += got[:per_sphere]
+        out_labels += [labels[k]] * per_sphere
     q_true = np.array(qs)
     noise = np.array([d0_noise, angle_noise, angle_noise, angle_noise])
     q_meas = q_true + noise * rng.normal(size=q_true.shape)

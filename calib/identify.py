@@ -1,0 +1,118 @@
+"""Identifiability of a calibration problem: what the data can and cannot determine.
+
+Rank rule (DESIGN.md): SVD of the residual Jacobian at the starting (nominal) parameters with
+centres fitted to the nominal tips; angle columns per mrad, length columns per mm; singular
+values below 1e-7 x the largest count as zero.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from .residuals import Problem
+from .result import RCOND
+
+
+@dataclass(frozen=True)
+class Identifiability:
+    """rank / n_unknowns; singular values (scaled columns, descending); condition number over
+    retained values; observability indices O1-O4 (Nahvi & Hollerbach) over retained values;
+    base: names of an identifiable (base) set by QR with column pivoting; unidentifiable:
+    parameters with a structurally zero column, or that are not in the base set;
+    null_directions: human-readable combinations spanning the unidentifiable space;
+    floor_um: noise-predicted RMS 3D error of probe positions at the evaluation joints
+    (Cramer-Rao floor: covariance on the identifiable part propagated to tips) [um]."""
+
+    rank: int
+    n_unknowns: int
+    n_residuals: int
+    singular_values: np.ndarray
+    condition_number: float
+    observability: dict
+    base: list
+    unidentifiable: list
+    structurally_zero: list
+    null_directions: list
+    floor_um: float | None
+    touch_sigma_um: float | None
+
+    def to_json(self) -> dict:
+        return {
+            "rank": self.rank,
+            "n_unknowns": self.n_unknowns,
+            "n_residuals": self.n_residuals,
+            "condition_number": self.condition_number,
+            "singular_values": [float(s) for s in self.singular_values],
+            "observability": self.observability,
+            "base_parameters": self.base,
+            "unidentifiable": self.unidentifiable,
+            "structurally_zero": self.structurally_zero,
+            "null_directions": self.null_directions,
+            "floor_um": self.floor_um,
+            "touch_sigma_um": self.touch_sigma_um,
+            "rule": "Jacobian at the starting parameters; angle columns per mrad, length "
+                    "columns per mm; singular values < 1e-7 x max are zero",
+        }
+
+
+def _describe(v: np.ndarray, names: list[str], tol: float = 0.05, most: int = 6) -> str:
+    order = np.argsort(-np.abs(v))
+    terms = [f"{v[i]:+.3f}*{names[i]}" for i in order[:most] if abs(v[i]) >= tol]
+    rest = int(np.sum(np.abs(v) >= tol)) - len(terms)
+    return " ".join(terms) + (f" (+{rest} more)" if rest > 0 else "")
+
+
+def analyse(problem: Problem, u: np.ndarray | None = None, touch_sigma: float | None = None,
+            eval_joints: np.ndarray | None = None, rcond: float = RCOND) -> Identifiability:
+    """Identifiability of ``problem`` at ``u`` (default: the starting point).
+
+    touch_sigma [m]: standard deviation of one residual; when None and the problem is
+    weighted by a noise model, residuals are unit-variance and the floor uses sigma = 1.
+    eval_joints (N, 4): where to predict the floor (default: the touched configurations).
+    """
+    u = problem.initial() if u is None else np.asarray(u, dtype=float)
+    _, J = problem.jacobian(u)
+    s = problem.column_scales
+    Js = J * s
+    names = [k.name for k in problem.unknowns]
+    U, S, Vt = np.linalg.svd(Js, full_matrices=False)
+    smax = S[0] if S.size else 0.0
+    keep = S > rcond * smax
+    rank = int(keep.sum())
+    Sk = S[keep]
+    n, m = problem.n_unknowns, problem.n_residuals
+    obs = {
+        "O1": float(np.exp(np.mean(np.log(Sk))) / np.sqrt(m)),
+        "O2": float(Sk[-1] / Sk[0]),
+        "O3": float(Sk[-1]),
+        "O4": float(Sk[-1] ** 2 / Sk[0]),
+    }
+    col_norm = np.linalg.norm(Js, axis=0)
+    zero = [names[i] for i in np.flatnonzero(col_norm <= rcond * max(col_norm.max(), 1e-300))]
+    _, _, piv = scipy.linalg.qr(Js, mode="economic", pivoting=True)
+    base = sorted(piv[:rank].tolist())
+    not_base = [names[i] for i in sorted(piv[rank:].tolist())]
+    null = [_describe(Vt[k], names) for k in np.flatnonzero(~keep)]
+    floor = None
+    weighted = not np.allclose(problem.weights, 1.0)
+    sigma = touch_sigma if touch_sigma is not None else (1.0 if weighted else None)
+    if sigma is not None:
+        V = Vt[keep].T / Sk
+        cov_u = (sigma**2) * (V @ V.T) * np.outer(s, s)
+        cov_p = cov_u[: problem.n_free, : problem.n_free]
+        params = problem.split(u)[0]
+        q = problem.data.joints if eval_joints is None else np.asarray(eval_joints, float)
+        _, Jp = problem.model.jacobian_params(params, q)
+        Jp = Jp[..., problem.free]
+        var = np.einsum("nij,jk,nik->n", Jp, cov_p, Jp)
+        floor = float(np.sqrt(max(np.mean(var), 0.0)) * 1e6)
+    return Identifiability(
+        rank=rank, n_unknowns=n, n_residuals=m, singular_values=S,
+        condition_number=float(Sk[0] / Sk[-1]), observability=obs,
+        base=[names[i] for i in base], unidentifiable=not_base, structurally_zero=zero,
+        null_directions=null, floor_um=floor,
+        touch_sigma_um=None if touch_sigma is None else touch_sigma * 1e6,
+    )

@@ -1,0 +1,204 @@
+"""`armcal calibrate | predict | identify`: files in, files out, through calib."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import sys
+import time
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+from calib import get_model
+from calib.artifacts import ArtifactSet, read_artifacts
+from calib.calibrators import calibrate
+from calib.convert import convert
+from calib.errors import ArmcalError
+from calib.identify import analyse
+from calib.io import (
+    Calibration,
+    ProbeData,
+    file_sha256,
+    read_calibration,
+    read_joints_csv,
+    read_probe_csv,
+    write_calibration,
+    write_tips_csv,
+)
+from calib.lm import LOSSES
+from calib.parameters import select
+from calib.residuals import Problem
+from calib.result import CalibrationResult
+from models import joint_ranges, nominal_parameters
+
+ARCSEC = math.pi / (180 * 3600)
+
+
+def version() -> str:
+    try:
+        return metadata.version("armcal")
+    except metadata.PackageNotFoundError:  # pragma: no cover - running from a source tree
+        return "0+unknown"
+
+
+def read_probes(path: str) -> ProbeData:
+    """Probe CSV or MCAP dataset (measured joints)."""
+    p = Path(path)
+    if not p.exists():
+        raise ArmcalError(f"{path}: no such file")
+    if p.suffix.lower() == ".mcap":
+        from sim.dataset import read_probes as read_mcap
+
+        return read_mcap(path)
+    return read_probe_csv(path)
+
+
+def artifact_set(args, data: ProbeData) -> ArtifactSet:
+    if (args.sphere_radius_mm is None) == (args.artifacts is None):
+        raise ArmcalError("give exactly one of --sphere-radius-mm R or --artifacts ARTIFACTS.json")
+    if args.artifacts is not None:
+        return read_artifacts(args.artifacts, fit_radius=args.fit_radius)
+    return ArtifactSet.uniform_spheres(data.label_names(), args.sphere_radius_mm,
+                                       args.fit_radius)
+
+
+def nominal_for(model_name: str, nominal_path: str | None):
+    """Start parameters for ``model_name``: a calibration file (any model) or the paper arm."""
+    model = get_model(model_name)
+    if nominal_path is None:
+        return nominal_parameters(model.name), "paper Table 1 (models/data/paper_arm.toml)"
+    cal = read_calibration(nominal_path)
+    if cal.model.name == model.name:
+        return cal.params, f"{nominal_path}"
+    x, rms = convert(cal.model, cal.params, model, nominal_parameters(model.name),
+                     joint_ranges())
+    if rms > 1e-6:
+        print(f"armcal: warning: {model.name} reproduces the {cal.model.name} nominal of "
+              f"{nominal_path} only to {rms * 1e6:.3g} um RMS", file=sys.stderr)
+    return x, f"{nominal_path} ({cal.model.name} converted to {model.name})"
+
+
+def free_mask(model, free: str | None, fix: str | None) -> np.ndarray:
+    if free is not None and fix is not None:
+        raise ArmcalError("give at most one of --free and --fix")
+    if free is not None:
+        return select(model.parameters, free)
+    return ~select(model.parameters, fix)
+
+
+def build_problem(args) -> tuple[Problem, ProbeData, str]:
+    data = read_probes(args.probes)
+    model = get_model(args.model)
+    arts = artifact_set(args, data)
+    x0, source = nominal_for(model.name, args.nominal)
+    free = free_mask(model, args.free, args.fix)
+    joint_sigma = None
+    if getattr(args, "encoder_noise_arcsec", None):
+        a = args.encoder_noise_arcsec * ARCSEC
+        joint_sigma = np.array([args.scale_noise_um * 1e-6, a, a, a])
+    return Problem(model, data, arts, x0, free, joint_sigma=joint_sigma), data, source
+
+
+def result_to_calibration(res: CalibrationResult, problem: Problem, args, nominal_src: str,
+                          extra_fit: dict | None = None) -> Calibration:
+    fit = {
+        "method": res.method,
+        "status": res.status,
+        "message": res.message,
+        "rms_um": res.rms_um,
+        "iterations": res.iterations,
+        "evaluations": res.evaluations,
+        "seconds": res.seconds,
+        "rank": res.rank,
+        "n_unknowns": res.n_unknowns,
+        "n_touches": len(problem.data),
+        "free": [n for n, f in zip(problem.model.names, problem.free, strict=True) if f],
+        "loss": getattr(args, "loss", "linear"),
+        "history": [{k: v for k, v in h.items()} for h in res.history],
+    }
+    fit.update(extra_fit or {})
+    prov = {
+        "armcal_version": version(),
+        "input": str(args.probes),
+        "input_sha256": file_sha256(args.probes),
+        "command": " ".join(sys.argv),
+        "nominal": nominal_src,
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+    }
+    if getattr(args, "artifacts", None):
+        prov["artifacts"] = str(args.artifacts)
+        prov["artifacts_sha256"] = file_sha256(args.artifacts)
+    return Calibration(problem.model, res.params, res.centres, res.radii, res.points, fit, prov,
+                       res.covariance)
+
+
+def cmd_calibrate(args) -> int:
+    if args.loss not in LOSSES:
+        raise ArmcalError(f"--loss: expected one of {', '.join(LOSSES)}, got {args.loss!r}")
+    problem, data, nominal_src = build_problem(args)
+    started = time.perf_counter()
+    verbose = not args.quiet
+
+    def progress(h):
+        if verbose and (h["iteration"] % max(1, args.progress_every) == 0):
+            print(f"  iteration {h['iteration']:5d}  f = {h['rms_um']:.4f} um", file=sys.stderr)
+
+    options = {}
+    if args.max_iterations is not None:
+        options["max_iterations"] = args.max_iterations
+    if args.loss != "linear":
+        options["loss"] = args.loss
+        options["f_scale"] = args.loss_scale_um * 1e-6
+    res = calibrate(problem, args.method, seed=args.seed, callback=progress, **options)
+    cal = result_to_calibration(res, problem, args, nominal_src)
+    write_calibration(args.out, cal)
+    if verbose:
+        print(f"armcal calibrate: {problem.model.name}/{res.method} on {len(data)} touches, "
+              f"{len(problem.sphere_labels)} spheres: f = {res.rms_um:.4f} um "
+              f"({res.status}, {res.iterations} iterations, "
+              f"{time.perf_counter() - started:.2f} s); rank {res.rank}/{res.n_unknowns}"
+              f" -> {args.out}", file=sys.stderr)
+    return 0
+
+
+def cmd_predict(args) -> int:
+    cal = read_calibration(args.calibration)
+    joints = read_joints_csv(args.joints)
+    sigma = None
+    if args.uncertainty:
+        if cal.covariance is None:
+            raise ArmcalError(f"{args.calibration}: no covariance stored; --uncertainty needs "
+                              "a calibration written by armcal calibrate")
+        tips, J = cal.model.jacobian_params(cal.params, joints)
+        var = np.einsum("nij,jk,nik->ni", J, cal.covariance, J)
+        sigma = np.sqrt(np.maximum(var, 0.0))
+    else:
+        tips = cal.model.tips(cal.params, joints)
+    write_tips_csv(args.out, tips, sigma)
+    return 0
+
+
+def cmd_identify(args) -> int:
+    import json
+
+    problem, data, _ = build_problem(args)
+    sigma = None if args.noise_um is None else args.noise_um * 1e-6
+    rep = analyse(problem, touch_sigma=sigma)
+    if args.json:
+        sys.stdout.write(json.dumps(rep.to_json(), indent=1) + "\n")
+        return 0
+    print(f"model {problem.model.name}: {problem.n_residuals} residuals, "
+          f"{rep.n_unknowns} unknowns, rank {rep.rank}")
+    print(f"condition number (retained) {rep.condition_number:.4g}; "
+          + ", ".join(f"{k} {v:.4g}" for k, v in rep.observability.items()))
+    print("structurally zero columns: " + (", ".join(rep.structurally_zero) or "none"))
+    print(f"base (identifiable) set ({len(rep.base)}): " + ", ".join(rep.base))
+    print(f"not in the base set ({len(rep.unidentifiable)}): "
+          + ", ".join(rep.unidentifiable))
+    for d in rep.null_directions:
+        print("  null direction: " + d)
+    if rep.floor_um is not None:
+        print(f"noise-predicted floor of probe error: {rep.floor_um:.4g} um RMS")
+    return 0

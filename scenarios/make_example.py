@@ -1,0 +1,61 @@
+"""Regenerate the bundled example dataset: ``python -m scenarios.make_example``.
+
+Kinematic-only synthetic data (``scenarios.synthetic``): the paper arm with seeded RPY errors
+(0.05 deg angles, 0.05 mm lengths, 1 sigma), four sphere placements x 40 touches, probe-centre
+radius 12.5 mm, encoder noise 1 arcsec and 1 um on the column. Writes into scenarios/data/:
+example_probes.csv (measured joints + true joints), example_truth.json (the true RPY
+parameters and centres), example_heldout.csv (exact joints of 200 random configurations
+with their true tips, for held-out checks).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+import numpy as np
+
+from calib import get_model
+from calib.io import Calibration, atomic_write_text, dumps, fmt, write_probe_csv
+from models import joint_ranges, nominal_parameters
+
+from .synthetic import DEFAULT_CENTRES, perturb, sphere_touches
+
+DATA = Path(__file__).with_name("data")
+SEED = 20161
+RADIUS = 0.0125
+
+
+def make(out: Path = DATA, seed: int = SEED) -> None:
+    rng = np.random.default_rng(seed)
+    model = get_model("rpy")
+    truth = perturb("rpy", nominal_parameters("rpy"), rng)
+    s = sphere_touches("rpy", truth, DEFAULT_CENTRES, RADIUS, 40, rng, joint_ranges())
+    tj = s.true_joints / np.array([1e-3, 1, 1, 1])
+    extra = {"true_d0_mm": tj[:, 0], "true_theta1_rad": tj[:, 1],
+             "true_theta2_rad": tj[:, 2], "true_theta3_rad": tj[:, 3]}
+    write_probe_csv(out / "example_probes.csv", s.data, extra)
+    labels = s.data.label_names()
+    cal = Calibration(model, truth, {lab: c for lab, c in zip(labels, s.centres, strict=True)},
+                      {lab: RADIUS for lab in labels},
+                      provenance={"generator": "python -m scenarios.make_example",
+                                  "seed": seed})
+    d = cal.to_dict()
+    d["rpy_exact"] = True
+    atomic_write_text(out / "example_truth.json", dumps(d))
+    jr = joint_ranges()
+    q = rng.uniform(jr[:, 0], jr[:, 1], size=(200, 4))
+    tips = model.tips(truth, q) * 1e3
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["d0_mm", "theta1_rad", "theta2_rad", "theta3_rad",
+                "true_x_mm", "true_y_mm", "true_z_mm"])
+    for qi, ti in zip(q, tips, strict=True):
+        w.writerow([fmt(qi[0] * 1e3), *(fmt(v) for v in qi[1:]), *(fmt(v) for v in ti)])
+    atomic_write_text(out / "example_heldout.csv", buf.getvalue())
+
+
+if __name__ == "__main__":
+    make()
+    print(f"wrote example dataset into {DATA}")

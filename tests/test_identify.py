@@ -1,0 +1,77 @@
+"""Identifiability: ranks on cases with a known answer, and an independent SVD."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from calib import get_model
+from calib.artifacts import ArtifactSet
+from calib.identify import analyse
+from calib.residuals import Problem
+from models import joint_ranges, nominal_parameters
+from scenarios.synthetic import DEFAULT_CENTRES, sphere_touches
+
+
+def _problem(spheres, fit_radius=False, model="rpy", seed=0):
+    x0 = nominal_parameters(model)
+    s = sphere_touches(model, x0, DEFAULT_CENTRES[:spheres], 0.0125, 40,
+                       np.random.default_rng(seed), joint_ranges())
+    arts = ArtifactSet.uniform_spheres(s.data.label_names(), 12.5, fit_radius)
+    return Problem(get_model(model), s.data, arts, x0)
+
+
+@pytest.mark.parametrize("spheres,fit,rank,unknowns", [
+    (1, False, 12, 27), (1, True, 13, 28), (2, False, 15, 30), (3, True, 19, 34),
+    (4, False, 21, 36),
+])
+def test_rank_matches_digest_table(spheres, fit, rank, unknowns):
+    rep = analyse(_problem(spheres, fit))
+    assert (rep.rank, rep.n_unknowns) == (rank, unknowns)
+    assert "beta_3" in rep.structurally_zero
+    assert len(rep.base) == rank and len(rep.unidentifiable) == unknowns - rank
+    assert len(rep.null_directions) == unknowns - rank
+
+
+def test_rank_matches_independent_finite_difference_svd():
+    p = _problem(4)
+    u0 = p.initial()
+    h = 1e-2  # in column units (0.01 mrad, 0.01 mm)
+    cols = []
+    for k, s in enumerate(p.column_scales):
+        e = np.zeros(p.n_unknowns)
+        e[k] = h * s
+        cols.append((p.residuals(u0 + e) - p.residuals(u0 - e)) / (2 * h))
+    sv = np.linalg.svd(np.array(cols).T, compute_uv=False)
+    assert analyse(p).rank == int(np.sum(sv > 1e-7 * sv[0]))
+
+
+def test_constructed_full_rank_case():
+    """Only a few well-excited parameters free: everything identifiable."""
+    m = get_model("rpy")
+    p = _problem(4)
+    free = np.zeros(m.n_params, bool)
+    free[[m.index(n) for n in ("dx_1", "dz_3", "gamma_1")]] = True
+    q = Problem(m, p.data, p.artifacts, p.nominal, free)
+    rep = analyse(q)
+    assert rep.rank == rep.n_unknowns == 3 + 12
+    assert rep.unidentifiable == [] and rep.null_directions == []
+
+
+def test_duplicated_parameter_is_reported_unidentifiable():
+    """alpha_0 and alpha_1 both rotate about the column axis at nominal: one combination."""
+    m = get_model("rpy")
+    p = _problem(4)
+    free = np.zeros(m.n_params, bool)
+    free[[m.index(n) for n in ("alpha_0", "alpha_1", "dx_1")]] = True
+    rep = analyse(Problem(m, p.data, p.artifacts, p.nominal, free))
+    assert rep.rank == rep.n_unknowns - 2  # the common rotation and the base rotation
+    assert any("alpha_0" in d and "alpha_1" in d for d in rep.null_directions)
+
+
+def test_floor_scales_with_noise_and_touches():
+    p1 = _problem(4)
+    a = analyse(p1, touch_sigma=1e-6).floor_um
+    b = analyse(p1, touch_sigma=2e-6).floor_um
+    assert b == pytest.approx(2 * a, rel=1e-9)
+    assert a < analyse(_problem(2), touch_sigma=1e-6).floor_um
