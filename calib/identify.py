@@ -65,13 +65,30 @@ def _describe(v: np.ndarray, names: list[str], tol: float = 0.05, most: int = 6)
     return " ".join(terms) + (f" (+{rest} more)" if rest > 0 else "")
 
 
+def rigid_motion_basis(points: np.ndarray) -> np.ndarray:
+    """(3N, 6) basis of small rigid motions (translation, rotation) of points (N, 3)."""
+    n = len(points)
+    G = np.zeros((n, 3, 6))
+    G[:, :, :3] = np.eye(3)
+    x, y, z = points[:, 0], points[:, 1], points[:, 2]
+    # d(w x p)/dw = -[p]x
+    G[:, 0, 4], G[:, 0, 5] = z, -y
+    G[:, 1, 3], G[:, 1, 5] = -z, x
+    G[:, 2, 3], G[:, 2, 4] = y, -x
+    return G.reshape(3 * n, 6)
+
+
 def analyse(problem: Problem, u: np.ndarray | None = None, touch_sigma: float | None = None,
-            eval_joints: np.ndarray | None = None, rcond: float = RCOND) -> Identifiability:
+            eval_joints: np.ndarray | None = None, rcond: float = RCOND,
+            aligned: bool = True) -> Identifiability:
     """Identifiability of ``problem`` at ``u`` (default: the starting point).
 
     touch_sigma [m]: standard deviation of one residual; when None and the problem is
     weighted by a noise model, residuals are unit-variance and the floor uses sigma = 1.
     eval_joints (N, 4): where to predict the floor (default: the touched configurations).
+    aligned: predict the error left after the best rigid alignment of the predicted tips
+    onto the true ones (the base frame is not observable from artifacts at unknown places).
+    The floor is the RMS 3D error sqrt(E|e|^2 / N) to first order.
     """
     u = problem.initial() if u is None else np.asarray(u, dtype=float)
     _, J = problem.jacobian(u)
@@ -105,10 +122,14 @@ def analyse(problem: Problem, u: np.ndarray | None = None, touch_sigma: float | 
         cov_p = cov_u[: problem.n_free, : problem.n_free]
         params = problem.split(u)[0]
         q = problem.data.joints if eval_joints is None else np.asarray(eval_joints, float)
-        _, Jp = problem.model.jacobian_params(params, q)
-        Jp = Jp[..., problem.free]
-        var = np.einsum("nij,jk,nik->n", Jp, cov_p, Jp)
-        floor = float(np.sqrt(max(np.mean(var), 0.0)) * 1e6)
+        tips, Jp = problem.model.jacobian_params(params, q)
+        A = Jp[..., problem.free].reshape(3 * len(q), -1)
+        if aligned:  # remove what the best rigid alignment of the predictions absorbs
+            G = rigid_motion_basis(tips)
+            A = A - G @ np.linalg.lstsq(G, A, rcond=None)[0]
+        w, E = np.linalg.eigh(cov_p)
+        L = E * np.sqrt(np.maximum(w, 0.0))
+        floor = float(np.sqrt(np.sum((A @ L) ** 2) / len(q)) * 1e6)
     return Identifiability(
         rank=rank, n_unknowns=n, n_residuals=m, singular_values=S,
         condition_number=float(Sk[0] / Sk[-1]), observability=obs,

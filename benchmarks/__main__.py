@@ -1,0 +1,38 @@
+"""``python -m benchmarks``: speed figures as one JSON object (see DESIGN.md)."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import platform
+import sys
+import time
+
+MODULES = ("core_bench", "sim_bench", "calib_bench", "suite_bench")
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    only = set(argv)
+    out: dict = {}
+    for name in MODULES:
+        if only and name not in only:
+            continue
+        try:
+            mod = importlib.import_module(f"benchmarks.{name}")
+        except ModuleNotFoundError as e:
+            if e.name == f"benchmarks.{name}":
+                continue
+            raise
+        t = time.perf_counter()
+        out.update(mod.run())
+        print(f"benchmarks: {name} took {time.perf_counter() - t:.1f} s", file=sys.stderr)
+    out["machine"] = {"cpus": os.cpu_count(), "python": platform.python_version(),
+                      "processor": platform.processor() or platform.machine()}
+    print(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
