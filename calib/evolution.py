@@ -1,0 +1,81 @@
+"""Population calibrators behind the common interface, and global-then-local hybrids.
+
+Registered methods (see :func:`calib.calibrators.calibrate`):
+
+``ga``      the paper's general GA (fixed Pc = 0.65, Pm = 0.05)        -- :mod:`calib.ga`
+``nga``     the paper's normalized GA (adaptive Pc/Pm, De Jong elitism) -- :mod:`calib.ga`
+``cmaes``   CMA-ES, the ``cma`` package driven ask/tell                 -- :mod:`calib.cmaes`
+``de``      scipy's differential evolution                              -- :mod:`calib.de`
+``ga+lm``, ``nga+lm``, ``cmaes+lm``, ``de+lm``
+            the population method, then Levenberg-Marquardt from its best point.
+
+Every population method searches the free model parameters only (the Problem's mask), solves
+sphere centres (and a shared radius, fixed points) per individual, records one history entry
+per generation and ends through :func:`calib.result.finish` with the solved centres in ``u``,
+so the result's ``rms_um`` is the paper's f recomputed from the returned parameters and
+centres.
+
+Hybrid options: everything but ``lm_options`` goes to the population stage;
+``lm_options`` (dict) goes to :func:`calib.lm.levenberg_marquardt`. The hybrid's history is
+the population stage's followed by LM's (``stage`` = "global" / "lm", iterations continuing).
+"""
+
+from __future__ import annotations
+
+import time
+
+from .calibrators import register
+from .cmaes import cma_es
+from .de import differential_evolution
+from .errors import ArmcalError
+from .ga import general_ga, normalized_ga
+from .lm import levenberg_marquardt
+from .residuals import Problem
+from .result import CalibrationResult, finish
+
+GLOBAL_METHODS = {"ga": general_ga, "nga": normalized_ga, "cmaes": cma_es,
+                  "de": differential_evolution}
+
+
+def _hybrid(name: str):
+    stage1 = GLOBAL_METHODS[name]
+
+    def hybrid(problem: Problem, u0=None, *, seed=None, callback=None, lm_options=None,
+               **options) -> CalibrationResult:
+        started = time.perf_counter()
+        if lm_options is not None and not isinstance(lm_options, dict):
+            raise ArmcalError(f"{name}+lm: lm_options must be a dict of LM options")
+        options.pop("method", None)
+        first = stage1(problem, u0, seed=seed, callback=None, method=f"{name}+lm", **options)
+        history = [dict(e, stage="global") for e in first.history]
+        if callback:
+            for e in history:
+                callback(e)
+        n0 = first.iterations
+        e0, t0 = first.evaluations, first.seconds
+
+        def relay(e):
+            entry = dict(e, iteration=n0 + e["iteration"], evaluations=e0 + e["evaluations"],
+                         seconds=t0 + e["seconds"], stage="lm")
+            history.append(entry)
+            if callback:
+                callback(entry)
+
+        second = levenberg_marquardt(problem, first.u, callback=relay, **(lm_options or {}))
+        return finish(problem, second.u, method=f"{name}+lm", status=second.status,
+                      message=f"{name}: {first.status} ({first.message}); lm: {second.message}",
+                      iterations=n0 + second.iterations,
+                      evaluations=e0 + second.evaluations, history=history, started=started,
+                      extra={"options": first.extra.get("options", {}),
+                             "global_status": first.status,
+                             "global_rms_um": first.rms_um,
+                             "global_iterations": first.iterations})
+
+    hybrid.__name__ = f"{name}_lm"
+    hybrid.__doc__ = f"{name} then Levenberg-Marquardt from its best point."
+    return hybrid
+
+
+for _name, _fn in GLOBAL_METHODS.items():
+    register(_name, _fn)
+    register(f"{_name}+lm", _hybrid(_name))
