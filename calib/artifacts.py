@@ -4,7 +4,12 @@ The artifacts JSON (DESIGN.md)::
 
     {"spheres": {LABEL: {"radius_mm": r}},
      "lengths": [{"a": LABEL, "b": LABEL, "length_mm": L}],
-     "points": [LABEL, ...]}
+     "points": [LABEL, ...],
+     "articulations": {GROUP: [LABEL, ...]}}   # optional: one sphere in several poses
+
+``articulations`` (an armcal extension) groups sphere labels that are the same physical
+sphere touched in different arm articulations (ISO 10360-12 LDia); calibration treats every
+label as its own placement.
 
 Sphere radii are those of the sphere on which the probe-ball *centre* lies (artifact radius +
 probe-ball radius). A length is between the centres of two sphere labels.
@@ -31,6 +36,7 @@ class ArtifactSet:
     points: tuple = ()
     fit_radius: bool = False
     source: str = "<artifacts>"
+    articulations: dict = field(default_factory=dict)  # {group: [sphere labels]} (LDia)
 
     def __post_init__(self):
         for lab, r in self.spheres.items():
@@ -44,6 +50,10 @@ class ArtifactSet:
                     )
             if a == b or not (math.isfinite(length) and length > 0):
                 raise ArmcalError(f"{self.source}: length {a}-{b} must join two spheres, L > 0")
+        for g, labs in self.articulations.items():
+            bad = [lab for lab in labs if lab not in self.spheres]
+            if bad:
+                raise ArmcalError(f"{self.source}: articulations.{g}: {bad} are not spheres")
         both = set(self.spheres) & set(self.points)
         if both:
             raise ArmcalError(f"{self.source}: label(s) {sorted(both)} both sphere and point")
@@ -65,6 +75,7 @@ class ArtifactSet:
             "spheres": {k: {"radius_mm": v * 1e3} for k, v in self.spheres.items()},
             "lengths": [{"a": a, "b": b, "length_mm": L * 1e3} for a, b, L in self.lengths],
             "points": list(self.points),
+            **({"articulations": self.articulations} if self.articulations else {}),
         }
 
 
@@ -77,10 +88,10 @@ def _num(v, where):
 def artifacts_from_dict(d, source: str, fit_radius: bool = False) -> ArtifactSet:
     if not isinstance(d, dict):
         raise ArmcalError(f"{source}: expected a JSON object with spheres/lengths/points")
-    unknown = set(d) - {"spheres", "lengths", "points"}
+    unknown = set(d) - {"spheres", "lengths", "points", "articulations"}
     if unknown:
         raise ArmcalError(f"{source}: unknown key(s) {sorted(unknown)}; "
-                          "expected spheres, lengths, points")
+                          "expected spheres, lengths, points, articulations")
     spheres = {}
     sp = d.get("spheres", {})
     if not isinstance(sp, dict):
@@ -103,7 +114,11 @@ def artifacts_from_dict(d, source: str, fit_radius: bool = False) -> ArtifactSet
         raise ArmcalError(f"{source}: 'points' must be a list of labels")
     if not spheres and not pts:
         raise ArmcalError(f"{source}: no spheres and no points: nothing to calibrate against")
-    return ArtifactSet(spheres, tuple(lengths), tuple(pts), fit_radius, source)
+    arts = d.get("articulations", {})
+    if not isinstance(arts, dict) or not all(
+            isinstance(v, list) and all(isinstance(x, str) for x in v) for v in arts.values()):
+        raise ArmcalError(f"{source}: 'articulations' must be {{GROUP: [sphere labels]}}")
+    return ArtifactSet(spheres, tuple(lengths), tuple(pts), fit_radius, source, dict(arts))
 
 
 def read_artifacts(path, fit_radius: bool = False) -> ArtifactSet:

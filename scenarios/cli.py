@@ -55,6 +55,15 @@ def parser() -> argparse.ArgumentParser:
                    help="per-touch residual sigma [um] for the noise-predicted error floor")
     p.add_argument("--json", action="store_true")
 
+    p = sub.add_parser("iso", help="ISO 10360-12-style figures of probe files with a calibration")
+    p.add_argument("probes", metavar="PROBES", help="probe CSV or MCAP of spheres/bars/cones")
+    p.add_argument("--calibration", required=True)
+    p.add_argument("--sphere-radius-mm", type=float, dest="sphere_radius_mm")
+    p.add_argument("--artifacts", help="artifacts JSON (radii, lengths, points, articulations)")
+    p.add_argument("--fit-radius", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--out", help="also write the figures as JSON here")
+
     p = sub.add_parser("simulate", help="simulate a scenario into an MCAP dataset")
     p.add_argument("scenario")
     p.add_argument("--out", required=True)
@@ -95,6 +104,10 @@ def _dispatch(args) -> int:
 
         return {"calibrate": cc.cmd_calibrate, "predict": cc.cmd_predict,
                 "identify": cc.cmd_identify}[c](args)
+    if c == "iso":
+        from .iso import cmd_iso
+
+        return cmd_iso(args)
     if c == "demo":
         from .demo import run_demo
 

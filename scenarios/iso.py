@@ -1,0 +1,170 @@
+"""ISO 10360-12 / ASME B89.4.22-style acceptance figures from measured probe centres.
+
+All inputs are probe-ball centres [m] predicted by a calibration from joint readings, so the
+same functions score a simulated arm against its truth and a real arm's measured files.
+
+- PSize / PForm (ISO 10360-12 PSize.Sph.1x25, PForm.Sph.1x25): least-squares sphere through
+  25 points; size error = fitted diameter - calibrated diameter (of the probe-centre sphere),
+  form = range of radial deviations.
+- LDia (LDia.5x5:Art): one sphere measured in 5 articulations x 5 points; the diameter of the
+  smallest sphere enclosing the 5 fitted centres.
+- EUni-style length error: measured centre-to-centre length minus the calibrated length
+  (ball bar / ball plate), per position; the figure is the largest magnitude.
+- Single-point articulation (ASME B89.4.22): one fixed point (cone seat) in many
+  articulations; deviations from their mean: 2 sigma = 2 sqrt(sum |d_i|^2 / (n - 1)) and
+  delta_max = max |d_i|.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from calib.geometry import fit_sphere
+
+
+def psize_pform(points: np.ndarray, radius: float) -> dict:
+    """Size and form error [m] of a least-squares sphere through points (N, 3)."""
+    c, r = fit_sphere(np.asarray(points, float))
+    dev = np.linalg.norm(points - c, axis=1) - r
+    return {"psize": float(2 * (r - radius)), "pform": float(dev.max() - dev.min()),
+            "center": c}
+
+
+def _sphere_through(pts: np.ndarray):
+    """Smallest sphere with 1-4 points on its boundary (circumsphere of the subset)."""
+    if len(pts) == 1:
+        return pts[0], 0.0
+    a = pts[0]
+    A = pts[1:] - a
+    # centre c = a + A^T y with A (A^T y) = |A|^2 / 2 (minimum-norm circumcentre in their span)
+    G = A @ A.T
+    b = 0.5 * np.sum(A**2, axis=1)
+    try:
+        y = np.linalg.solve(G, b)
+    except np.linalg.LinAlgError:
+        return None
+    c = a + A.T @ y
+    return c, float(np.linalg.norm(c - a))
+
+
+def enclosing_sphere_diameter(points: np.ndarray) -> float:
+    """Diameter of the smallest sphere enclosing a few points (exact, by subsets of 1-4)."""
+    p = np.asarray(points, float)
+    best = np.inf
+    for k in range(1, min(4, len(p)) + 1):
+        for idx in itertools.combinations(range(len(p)), k):
+            s = _sphere_through(p[list(idx)])
+            if s is None:
+                continue
+            c, r = s
+            if r < best and np.all(np.linalg.norm(p - c, axis=1) <= r * (1 + 1e-12) + 1e-15):
+                best = r
+    return float(2 * best)
+
+
+def ldia(groups: list[np.ndarray]) -> dict:
+    """LDia: centres fitted per articulation (each (n, 3), n >= 4), enclosing diameter [m]."""
+    centres = np.array([fit_sphere(np.asarray(g, float))[0] for g in groups])
+    return {"ldia": enclosing_sphere_diameter(centres), "centres": centres}
+
+
+def length_errors(measured: np.ndarray, calibrated: np.ndarray) -> dict:
+    """Length errors [m] (measured - calibrated) and the largest magnitude (EUni-style)."""
+    e = np.asarray(measured, float) - np.asarray(calibrated, float)
+    return {"errors": e, "euni": float(np.abs(e).max())}
+
+
+def single_point(points: np.ndarray) -> dict:
+    """Single-point articulation test: 2 sigma and delta_max [m] of deviations from the mean."""
+    p = np.asarray(points, float)
+    d = np.linalg.norm(p - p.mean(0), axis=1)
+    return {"spat_2sigma": float(2 * np.sqrt(np.sum(d**2) / (len(p) - 1))),
+            "spat_max": float(d.max())}
+
+
+def evaluate(model, params, data, artifacts) -> dict:
+    """Every figure the artifacts allow, from touches ``data`` predicted with ``params``.
+
+    Returns {"spheres": {label: {psize_um, pform_um}}, "lengths": [{a, b, error_um}],
+    "points": {label: {spat_2sigma_um, spat_max_um}}, "ldia": {group: ldia_um},
+    "summary": {...worst figures in um}}.
+    """
+    tips = model.tips(params, data.joints)
+    labels = data.labels
+    out: dict = {"spheres": {}, "lengths": [], "points": {}, "ldia": {}}
+    centres = {}
+    for lab, radius in artifacts.spheres.items():
+        pts = tips[labels == lab]
+        if len(pts) < 4:
+            continue
+        r = psize_pform(pts, radius)
+        centres[lab] = r["center"]
+        out["spheres"][lab] = {"n": int(len(pts)), "psize_um": r["psize"] * 1e6,
+                               "pform_um": r["pform"] * 1e6}
+    for a, b, length in artifacts.lengths:
+        if a in centres and b in centres:
+            e = float(np.linalg.norm(centres[a] - centres[b]) - length)
+            out["lengths"].append({"a": a, "b": b, "length_mm": length * 1e3,
+                                   "error_um": e * 1e6})
+    for lab in artifacts.points:
+        pts = tips[labels == lab]
+        if len(pts) >= 2:
+            r = single_point(pts)
+            out["points"][lab] = {"n": int(len(pts)), "spat_2sigma_um": r["spat_2sigma"] * 1e6,
+                                  "spat_max_um": r["spat_max"] * 1e6}
+    for g, labs in artifacts.articulations.items():
+        groups = [tips[labels == lab] for lab in labs if np.sum(labels == lab) >= 4]
+        if len(groups) >= 2:
+            out["ldia"][g] = ldia(groups)["ldia"] * 1e6
+    s = {}
+    if out["spheres"]:
+        s["psize_um"] = max((v["psize_um"] for v in out["spheres"].values()), key=abs)
+        s["pform_um"] = max(v["pform_um"] for v in out["spheres"].values())
+    if out["lengths"]:
+        s["euni_um"] = max(abs(v["error_um"]) for v in out["lengths"])
+    if out["points"]:
+        s["spat_2sigma_um"] = max(v["spat_2sigma_um"] for v in out["points"].values())
+        s["spat_max_um"] = max(v["spat_max_um"] for v in out["points"].values())
+    if out["ldia"]:
+        s["ldia_um"] = max(out["ldia"].values())
+    out["summary"] = s
+    return out
+
+
+def cmd_iso(args) -> int:
+    """`armcal iso PROBES --calibration CAL.json (--artifacts F | --sphere-radius-mm R)`."""
+    import json
+    import sys
+
+    from calib.io import atomic_write_text, dumps, read_calibration
+
+    from .calib_commands import artifact_set, read_probes
+
+    cal = read_calibration(args.calibration)
+    data = read_probes(args.probes)
+    arts = artifact_set(args, data)
+    unknown = [lab for lab in data.label_names() if lab not in arts.labels]
+    if unknown:
+        from calib.errors import ArmcalError
+
+        raise ArmcalError(f"{args.probes}: label(s) {unknown} not described in {arts.source}")
+    res = evaluate(cal.model, cal.params, data, arts)
+    if args.out:
+        atomic_write_text(args.out, dumps(res))
+    if args.json:
+        sys.stdout.write(json.dumps(res, indent=1) + "\n")
+        return 0
+    for lab, v in res["spheres"].items():
+        print(f"sphere {lab}: {v['n']} points, PSize {v['psize_um']:+.2f} um, "
+              f"PForm {v['pform_um']:.2f} um")
+    for v in res["lengths"]:
+        print(f"length {v['a']}-{v['b']} ({v['length_mm']:.3f} mm): error "
+              f"{v['error_um']:+.2f} um")
+    for lab, v in res["points"].items():
+        print(f"single point {lab}: {v['n']} articulations, 2 sigma "
+              f"{v['spat_2sigma_um']:.2f} um, max {v['spat_max_um']:.2f} um")
+    for g, v in res["ldia"].items():
+        print(f"LDia {g}: {v:.2f} um")
+    return 0
