@@ -17,6 +17,7 @@ import warnings
 
 import numpy as np
 
+from .errors import ArmcalError
 from .population import (
     History,
     PopulationObjective,
@@ -82,7 +83,10 @@ def cma_es(problem: Problem, u0: np.ndarray | None = None, *, seed: int | None =
     hist = History(callback)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        es = cma.CMAEvolutionStrategy(np.zeros(space.n), sigma0, opts)
+        try:
+            es = cma.CMAEvolutionStrategy(np.zeros(space.n), sigma0, opts)
+        except ValueError as e:  # cma's message lists every valid option: keep one line
+            raise ArmcalError(f"{method}: cma_options: {str(e).splitlines()[0]}") from None
     best_f, best_u = np.inf, None
     gen = 0
     with warnings.catch_warnings():

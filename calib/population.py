@@ -26,7 +26,7 @@ from .residuals import Problem
 DEFAULT_HALF_WIDTH = {"angle": np.radians(0.2), "length": 0.2e-3, "ratio": 5e-4}
 
 #: Gauss-Newton iterations of the per-individual sphere fit (after the algebraic start)
-INNER_ITERATIONS = 6
+INNER_ITERATIONS = 4
 
 
 # --------------------------------------------------------------------------- option checks
