@@ -130,7 +130,7 @@ def _dispatch(args) -> int:
         reproduce_paper(args.out, quick=args.quick)
         return 0
     if c == "suite":
-        from .suite import run_suite_cli
+        from .runner import run_suite_cli
 
         return run_suite_cli(args)
     if c == "report":

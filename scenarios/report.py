@@ -1,0 +1,198 @@
+"""`armcal report DIR`: Markdown summary with PNG plots of a suite's results.jsonl."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from calib.errors import ArmcalError
+from calib.io import atomic_write_bytes, atomic_write_text
+
+from .runner import read_results
+
+#: metrics shown in the summary table: (key, header, format)
+TABLE = (
+    ("heldout_rms_um", "held-out RMS [µm]", "{:.2f}"),
+    ("heldout_max_um", "held-out max [µm]", "{:.2f}"),
+    ("train_rms_um", "f (train) [µm]", "{:.2f}"),
+    ("floor_ratio", "held-out / CR floor", "{:.2f}"),
+    ("iso_psize_um", "PSize [µm]", "{:+.2f}"),
+    ("iso_pform_um", "PForm [µm]", "{:.2f}"),
+    ("iso_ldia_um", "LDia [µm]", "{:.2f}"),
+    ("iso_euni_um", "EUni [µm]", "{:.2f}"),
+    ("iso_spat_2sigma_um", "SPAT 2σ [µm]", "{:.2f}"),
+    ("iterations", "iterations", "{:.0f}"),
+    ("calib_seconds", "calib [s]", "{:.3f}"),
+)
+T95 = {1: 12.71, 2: 4.30, 3: 3.18, 4: 2.78, 5: 2.57, 6: 2.45, 7: 2.36, 8: 2.31, 9: 2.26}
+
+
+def _ci(values):
+    """mean, sd, half-width of the 95 % confidence interval of the mean."""
+    v = np.asarray([x for x in values if x is not None and math.isfinite(x)], float)
+    if len(v) == 0:
+        return math.nan, math.nan, math.nan
+    if len(v) == 1:
+        return float(v[0]), 0.0, math.nan
+    sd = float(v.std(ddof=1))
+    return float(v.mean()), sd, T95.get(len(v) - 1, 1.96) * sd / math.sqrt(len(v))
+
+
+def _axes_label(axes: dict) -> str:
+    return ", ".join(f"{k.split('.')[-1]}={v}" for k, v in axes.items()) or "-"
+
+
+def _group(records, keys):
+    g = defaultdict(list)
+    for r in records:
+        g[tuple(json.dumps(r.get(k), sort_keys=True) for k in keys)].append(r)
+    return g
+
+
+def _fmt(mean, sd, fmt):
+    if not math.isfinite(mean):
+        return "–"
+    s = fmt.format(mean)
+    return s + (f" ± {fmt.format(sd).lstrip('+')}" if sd and math.isfinite(sd) else "")
+
+
+def _savefig(fig, path: Path) -> None:
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def summary_rows(records) -> list[dict]:
+    rows = []
+    for _, recs in sorted(_group(records, ["variant", "axes", "model", "method"]).items()):
+        r0 = recs[0]
+        row = {"variant": r0.get("variant") or "-", "axes": _axes_label(r0.get("axes", {})),
+               "model": r0["model"], "method": r0["method"], "n": len(recs)}
+        for key, _, _ in TABLE:
+            row[key] = _ci([r.get(key) for r in recs])
+        rows.append(row)
+    return rows
+
+
+def summary_table(records) -> str:
+    rows = summary_rows(records)
+    present = [t for t in TABLE if any(math.isfinite(r[t[0]][0]) for r in rows)]
+    head = ["variant", "grid", "model", "method", "n"] + [h for _, h, _ in present]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [r["variant"], r["axes"], r["model"], r["method"], str(r["n"])]
+        cells += [_fmt(r[k][0], r[k][1], f) for k, _, f in present]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _plots(records, out: Path) -> list[tuple[str, str]]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    made = []
+    # 1. convergence curves: median over cases per model/method
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for (model, method), recs in sorted(_group(records, ["model", "method"]).items()):
+        hs = [r["history"] for r in recs if r.get("history")]
+        if not hs:
+            continue
+        h = hs[0]
+        ax.plot([p[0] for p in h], [p[1] for p in h],
+                label=f"{json.loads(model)}/{json.loads(method)}")
+    if ax.lines:
+        ax.set(xlabel="iteration / generation", ylabel="f [µm] (log)", yscale="log",
+               title="Convergence (first case of each model/method)")
+        ax.set_xscale("symlog", linthresh=10)
+        ax.legend(fontsize=8)
+        _savefig(fig, out / "convergence.png")
+        made.append(("Convergence", "convergence.png"))
+    plt.close(fig)
+    # 2. accuracy vs every numeric grid axis
+    axes_keys = sorted({k for r in records for k, v in r.get("axes", {}).items()
+                        if isinstance(v, int | float) and not isinstance(v, bool)})
+    for key in axes_keys:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for (model, method), recs in sorted(_group(records, ["model", "method"]).items()):
+            by = defaultdict(list)
+            for r in recs:
+                if key in r.get("axes", {}):
+                    by[r["axes"][key]].append(r.get("heldout_rms_um"))
+            xs = sorted(by)
+            stats = [_ci(by[x]) for x in xs]
+            ax.errorbar(xs, [s[0] for s in stats],
+                        yerr=[0 if not math.isfinite(s[2]) else s[2] for s in stats],
+                        marker="o", capsize=3,
+                        label=f"{json.loads(model)}/{json.loads(method)}")
+        ax.set(xlabel=key, ylabel="held-out RMS [µm]", yscale="log",
+               title=f"Accuracy vs {key} (mean, 95 % CI over seeds)")
+        if "noise" in key or "stiffness" in key:
+            ax.set_xscale("log")
+        ax.legend(fontsize=8)
+        name = f"vs_{key.replace('.', '_')}.png"
+        _savefig(fig, out / name)
+        made.append((f"Accuracy vs {key}", name))
+        plt.close(fig)
+    # 3. models and methods compared (pooled over everything else)
+    for field, title in (("model", "Kinematic models"), ("method", "Calibration methods")):
+        groups = _group(records, [field])
+        if len(groups) < 2:
+            continue
+        fig, ax = plt.subplots(figsize=(7, 4))
+        names, stats = [], []
+        for k, recs in sorted(groups.items()):
+            names.append(json.loads(k[0]))
+            stats.append(_ci([r.get("heldout_rms_um") for r in recs]))
+        ax.bar(names, [s[0] for s in stats],
+               yerr=[0 if not math.isfinite(s[2]) else s[2] for s in stats], capsize=4)
+        ax.set(ylabel="held-out RMS [µm]", yscale="log",
+               title=f"{title}: held-out error (mean, 95 % CI)")
+        name = f"{field}s.png"
+        _savefig(fig, out / name)
+        made.append((title, name))
+        plt.close(fig)
+    return made
+
+
+def write_report(directory: str | Path) -> Path:
+    d = Path(directory)
+    rpath = d / "results.jsonl"
+    if not rpath.exists():
+        raise ArmcalError(f"{d}: no results.jsonl (run `armcal suite run` first)")
+    records = read_results(rpath)
+    if not records:
+        raise ArmcalError(f"{rpath}: no results yet")
+    manifest = json.loads((d / "suite.json").read_text()) if (d / "suite.json").exists() else {}
+    ok = [r for r in records if r.get("status") == "ok"]
+    failed = [r for r in records if r.get("status") != "ok"]
+    n_total = len(manifest.get("cases", [])) or len(records)
+    lines = [f"# Suite report: {manifest.get('suite', d.name)}", ""]
+    if manifest.get("description"):
+        lines += [manifest["description"], ""]
+    lines += [f"{len(records)} of {n_total} cases done: {len(ok)} ok, {len(failed)} failed.",
+              "", "Held-out error: RMS 3D probe error on random workspace configurations of "
+              "the true arm, after the best rigid alignment (the base frame is not observable "
+              "from artifacts at unknown places). CR floor: noise-predicted Cramér–Rao floor "
+              "of that error (1 is the best possible; single runs scatter around it). "
+              "Values are mean ± sd over seeds.", "", "## Summary", ""]
+    lines.append(summary_table(ok) if ok else "(no successful case)")
+    lines.append("")
+    if ok:
+        for title, name in _plots(ok, d):
+            lines += [f"## {title}", "", f"![{title}]({name})", ""]
+    if failed:
+        lines += ["## Failed cases", "", "| case | error |", "|---|---|"]
+        lines += [f"| {r['case_id']} | {str(r.get('error', '')).replace('|', '/')} |"
+                  for r in failed]
+        lines.append("")
+    path = d / "report.md"
+    atomic_write_text(path, "\n".join(lines))
+    return path

@@ -1,0 +1,202 @@
+"""Scenario suites: a base scenario, grid axes, models x methods x seeds -> cases.
+
+Suite TOML::
+
+    name = "noise"
+    description = "accuracy vs encoder noise"
+    base = "multi-sphere"            # built-in scenario name, or a path relative to this file
+    seeds = [1, 2, 3]
+    models = ["rpy", "dh"]
+    methods = ["lm"]
+
+    [overrides]                      # applied to the base scenario (dotted keys allowed)
+    "compliance.enabled" = false
+
+    [grid]                           # cartesian product over scenario fields (dotted keys)
+    "encoder.read_noise_arcsec" = [0.3, 1.0, 3.0]
+
+    [variants.one-sphere]            # optional named alternatives (an extra grid axis)
+    artifacts = [ { name = "S0", center_mm = [450.0, 0.0, 0.0] } ]
+
+    [calibrate]                      # options for every calibration
+    max_iterations = 100
+    fit_radius = false
+    [calibrate.method_options.nga]   # per-method options
+    generations = 300
+
+    [score]
+    heldout = 300                    # random workspace configurations for held-out error
+    iso = true                       # ISO 10360-12-style tests on the calibrated arm
+
+Every case has a stable id derived from its content (same file -> same ids) and a dataset key
+(the scenario's content hash and seed): cases that differ only in model or method share one
+simulated dataset.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from calib import MODELS
+from calib.errors import ArmcalError
+
+SUITE_DIR = Path(__file__).resolve().parent / "suites"
+TOP_KEYS = {"name", "description", "base", "seeds", "models", "methods", "overrides", "grid",
+            "variants", "calibrate", "score"}
+CALIBRATE_KEYS = {"max_iterations", "fit_radius", "loss", "loss_scale_um", "method_options",
+                  "free", "fix"}
+SCORE_KEYS = {"heldout", "iso"}
+KNOWN_METHODS = ("lm", "ga", "nga", "cmaes", "de", "nga+lm", "ga+lm", "cmaes+lm")
+
+
+def _digest(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()
+                          ).hexdigest()
+
+
+@dataclass(frozen=True)
+class Case:
+    """One calibration to run and score."""
+
+    case_id: str
+    dataset_key: str
+    scenario: dict  # full scenario dictionary (scenario_from_dict accepts it)
+    seed: int
+    model: str
+    method: str
+    variant: str
+    axes: dict  # the grid values of this case {dotted key: value}
+    calibrate: dict = field(default_factory=dict)
+    score: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"case_id": self.case_id, "dataset_key": self.dataset_key,
+                "scenario": self.scenario, "seed": self.seed, "model": self.model,
+                "method": self.method, "variant": self.variant, "axes": self.axes,
+                "calibrate": self.calibrate, "score": self.score}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Case:
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class Suite:
+    name: str
+    description: str
+    cases: tuple[Case, ...]
+    source: str
+
+    def datasets(self) -> dict:
+        """{dataset_key: (scenario dict, seed)} of every dataset the cases need."""
+        out = {}
+        for c in self.cases:
+            out.setdefault(c.dataset_key, (c.scenario, c.seed))
+        return out
+
+
+def _list(d, key, kind, where, default=None):
+    v = d.get(key, default)
+    if v is None:
+        raise ArmcalError(f"{where}: missing {key!r}")
+    if not isinstance(v, list) or not v or not all(isinstance(x, kind) and
+                                                    not isinstance(x, bool) for x in v):
+        raise ArmcalError(f"{where}: {key}: expected a non-empty array of {kind.__name__}")
+    return v
+
+
+def suite_from_dict(d: dict, source: str, base_dir: Path | None = None) -> Suite:
+    from .config import load_scenario, merge, scenario_from_dict
+
+    if not isinstance(d, dict):
+        raise ArmcalError(f"{source}: expected a table")
+    unknown = sorted(set(d) - TOP_KEYS)
+    if unknown:
+        raise ArmcalError(f"{source}: unknown key(s) {', '.join(unknown)}; expected one of "
+                          f"{', '.join(sorted(TOP_KEYS))}")
+    name = d.get("name", Path(source).stem)
+    base = d.get("base")
+    if not isinstance(base, str):
+        raise ArmcalError(f"{source}: base: expected a scenario name or path")
+    base_path = Path(base)
+    if base_dir is not None and not base_path.is_absolute() and (base_dir / base).exists():
+        base_path = base_dir / base
+    base_sc = load_scenario(base_path)
+    seeds = _list(d, "seeds", int, source, [0])
+    models = _list(d, "models", str, source, ["rpy"])
+    for m in models:
+        if m not in MODELS:
+            raise ArmcalError(f"{source}: models: unknown model {m!r}; expected one of "
+                              f"{', '.join(MODELS)}")
+    methods = _list(d, "methods", str, source, ["lm"])
+    for m in methods:
+        if m not in KNOWN_METHODS:
+            raise ArmcalError(f"{source}: methods: unknown method {m!r}; expected one of "
+                              f"{', '.join(KNOWN_METHODS)}")
+    overrides = d.get("overrides", {})
+    grid = d.get("grid", {})
+    variants = d.get("variants", {"": {}})
+    for key, v in (("overrides", overrides), ("grid", grid), ("variants", variants)):
+        if not isinstance(v, dict):
+            raise ArmcalError(f"{source}: {key}: expected a table")
+    for k, vals in grid.items():
+        if not isinstance(vals, list) or not vals:
+            raise ArmcalError(f"{source}: grid.{k}: expected a non-empty array of values")
+    cal = d.get("calibrate", {})
+    bad = sorted(set(cal) - CALIBRATE_KEYS)
+    if bad:
+        raise ArmcalError(f"{source}: calibrate: unknown key(s) {', '.join(bad)}; expected "
+                          f"one of {', '.join(sorted(CALIBRATE_KEYS))}")
+    score = {"heldout": 300, "iso": True, **d.get("score", {})}
+    bad = sorted(set(score) - SCORE_KEYS)
+    if bad:
+        raise ArmcalError(f"{source}: score: unknown key(s) {', '.join(bad)}; expected one of "
+                          f"{', '.join(sorted(SCORE_KEYS))}")
+    if not isinstance(score["heldout"], int) or score["heldout"] < 10:
+        raise ArmcalError(f"{source}: score.heldout: expected an integer >= 10")
+    base_dict = merge(base_sc.to_dict(), overrides)
+    keys = list(grid)
+    cases = []
+    seen = set()
+    for vname, vover in variants.items():
+        if not isinstance(vover, dict):
+            raise ArmcalError(f"{source}: variants.{vname}: expected a table of overrides")
+        for combo in itertools.product(*(grid[k] for k in keys)):
+            axes = dict(zip(keys, combo, strict=True))
+            sc_dict = merge(merge(base_dict, vover), axes)
+            where = f"{source} (variant {vname!r}, {axes})" if (vname or axes) else source
+            sc = scenario_from_dict(sc_dict, where)  # validates, names the key
+            sc_dict = sc.to_dict()
+            for seed in seeds:
+                dkey = _digest({"scenario": sc.content_hash(), "seed": seed})[:16]
+                for model in models:
+                    for method in methods:
+                        ident = {"variant": vname, "axes": axes, "seed": seed, "model": model,
+                                 "method": method}
+                        cid = f"{model}-{method}-s{seed}-{_digest(ident)[:10]}"
+                        if cid in seen:
+                            raise ArmcalError(f"{source}: duplicate case {ident}")
+                        seen.add(cid)
+                        cases.append(Case(cid, dkey, sc_dict, seed, model, method, vname, axes,
+                                          cal, score))
+    return Suite(name, d.get("description", ""), tuple(cases), source)
+
+
+def load_suite(path: str | Path) -> Suite:
+    """Read a suite file (a bare name looks in ``scenarios/suites/``)."""
+    p = Path(path)
+    if not p.exists() and not p.suffix and (SUITE_DIR / f"{p}.toml").exists():
+        p = SUITE_DIR / f"{p}.toml"
+    try:
+        with open(p, "rb") as f:
+            d = tomllib.load(f)
+    except OSError as e:
+        raise ArmcalError(f"{path}: cannot read suite file ({e.strerror})") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ArmcalError(f"{path}: not valid TOML ({e})") from None
+    return suite_from_dict(d, str(path), p.parent)
