@@ -1,0 +1,192 @@
+"""Artifacts as exact analytic geometry (for truth and collision checks) and trimesh meshes.
+
+An :class:`ArtifactConfig` placement expands into labelled probe targets:
+
+* ``sphere``: one sphere, label = name.
+* ``ball_bar``: two spheres ``name.a``, ``name.b`` at ``center -/+ length/2 * direction``,
+  with the calibrated centre distance recorded as a length.
+* ``ball_plate``: ``rows x cols`` spheres ``name.r{i}c{j}`` on a square grid of ``pitch``,
+  ``stem_length`` above a plate whose top face is at ``center``; every pair of neighbours in a
+  row or column is a calibrated length.
+* ``cone``: a conical seat; label = name; all touches put the ball centre at ``center``
+  (a fixed-point artifact: single-point articulation test).
+
+All SI inside. Obstacles are spheres, capsules and the table half-space.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from calib.errors import ArmcalError
+
+from . import meshes
+
+
+@dataclass(frozen=True)
+class SphereTarget:
+    label: str
+    center: np.ndarray  # (3,) [m]
+    radius: float  # artifact sphere radius [m]
+    plan: str
+    n_points: int
+    pole: np.ndarray  # (3,) unit
+    cap: float  # [rad]
+    placement: str
+
+
+@dataclass(frozen=True)
+class PointTarget:
+    label: str
+    point: np.ndarray  # (3,) ball-centre position when seated [m]
+    axis: np.ndarray  # (3,) unit, out of the seat
+    half_angle: float  # [rad]
+    n_points: int
+    placement: str
+
+
+@dataclass(frozen=True)
+class Obstacles:
+    """spheres (S, 4) = centre, radius; capsules (C, 7) = a, b, radius; table z [m]."""
+
+    spheres: np.ndarray
+    capsules: np.ndarray
+    table_z: float
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance (...,) of points (..., 3) to the nearest obstacle surface [m]."""
+        d = points[..., 2] - self.table_z
+        for s in self.spheres:
+            d = np.minimum(d, np.linalg.norm(points - s[:3], axis=-1) - s[3])
+        for c in self.capsules:
+            a, b, r = c[:3], c[3:6], c[6]
+            ab = b - a
+            t = np.clip(((points - a) @ ab) / (ab @ ab), 0.0, 1.0)
+            d = np.minimum(d, np.linalg.norm(points - a - t[..., None] * ab, axis=-1) - r)
+        return d
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Every placement expanded: sphere and point targets, lengths, obstacles, meshes."""
+
+    spheres: tuple[SphereTarget, ...]
+    points: tuple[PointTarget, ...]
+    lengths: tuple[tuple[str, str, float], ...]
+    obstacles: Obstacles
+    parts: tuple  # (name, kind, params) for visuals: ("sphere", c, r) / ("rod", a, b, r)
+
+    def meshes(self):
+        """trimesh meshes {name: mesh} of every artifact part (visualisation)."""
+        out = {}
+        for name, kind, *p in self.parts:
+            if kind == "sphere":
+                out[name] = meshes.sphere_mesh(*p)
+            elif kind == "rod":
+                out[name] = meshes.rod_mesh(*p)
+            elif kind == "box":
+                out[name] = meshes.box_mesh(*p)
+            elif kind == "cone":
+                out[name] = meshes.cone_seat_mesh(*p)
+        return out
+
+
+def _unit(v, where) -> np.ndarray:
+    v = np.asarray(v, dtype=float)
+    n = np.linalg.norm(v)
+    if n < 1e-9:
+        raise ArmcalError(f"{where}: expected a non-zero direction, got {list(v)}")
+    return v / n
+
+
+def layout(artifacts, ball_radius: float, table_z: float, source: str = "scenario") -> Layout:
+    """Expand :class:`scenarios.config.ArtifactConfig` placements (SI geometry)."""
+    spheres, points, lengths, obs_s, obs_c, parts = [], [], [], [], [], []
+    for i, a in enumerate(artifacts):
+        where = f"{source}: artifacts[{i}] ({a.name})"
+        c = np.asarray(a.center_mm, float) * 1e-3
+        r = a.radius_mm * 1e-3
+        pole = _unit(a.pole, f"{where}.pole")
+        cap = np.radians(a.cap_deg)
+        stem_r = a.stem_diameter_mm * 0.5e-3
+
+        def sphere(label, center, with_stem=True):
+            if center[2] - r <= table_z:
+                raise ArmcalError(f"{where}: sphere {label} is below the table "
+                                  f"(table_z_mm = {table_z * 1e3})")
+            spheres.append(SphereTarget(label, center, r, a.plan, a.n_points, pole, cap, a.name))
+            obs_s.append([*center, r])
+            parts.append((label, "sphere", center, r))
+            if with_stem and stem_r > 0:
+                bottom = center - [0, 0, r]
+                foot = np.array([center[0], center[1], table_z])
+                obs_c.append([*bottom, *foot, stem_r])
+                parts.append((f"{label}.stem", "rod", bottom, foot, stem_r))
+
+        if a.type == "sphere":
+            sphere(a.name, c)
+        elif a.type == "ball_bar":
+            u = _unit(a.direction, f"{where}.direction")
+            half = a.length_mm * 0.5e-3
+            ca, cb = c - half * u, c + half * u
+            sphere(f"{a.name}.a", ca, with_stem=False)
+            sphere(f"{a.name}.b", cb, with_stem=False)
+            lengths.append((f"{a.name}.a", f"{a.name}.b", 2 * half))
+            br = a.bar_diameter_mm * 0.5e-3
+            if br > 0:
+                obs_c.append([*(ca + r * u), *(cb - r * u), br])
+                parts.append((f"{a.name}.bar", "rod", ca + r * u, cb - r * u, br))
+            if stem_r > 0:
+                foot = np.array([c[0], c[1], table_z])
+                obs_c.append([*(c - [0, 0, br]), *foot, stem_r])
+                parts.append((f"{a.name}.stem", "rod", c - [0, 0, br], foot, stem_r))
+        elif a.type == "ball_plate":
+            pitch = a.pitch_mm * 1e-3
+            h = a.stem_length_mm * 1e-3
+            grid = {}
+            for ir in range(a.rows):
+                for jc in range(a.cols):
+                    x = c + [(jc - (a.cols - 1) / 2) * pitch, (ir - (a.rows - 1) / 2) * pitch,
+                             h + r]
+                    lab = f"{a.name}.r{ir}c{jc}"
+                    grid[ir, jc] = lab
+                    sphere(lab, x, with_stem=False)
+                    if stem_r > 0 and h > 0:
+                        obs_c.append([*(x - [0, 0, r]), *c[:2], c[2], stem_r])
+                        parts.append((f"{lab}.stem", "rod", x - [0, 0, r], c, stem_r))
+            for (ir, jc), lab in grid.items():
+                for nb in ((ir, jc + 1), (ir + 1, jc)):
+                    if nb in grid:
+                        lengths.append((lab, grid[nb], pitch))
+            t = a.plate_thickness_mm * 1e-3
+            half = np.array([a.cols * pitch / 2, a.rows * pitch / 2, t / 2])
+            box_c = c - [0, 0, t / 2]
+            parts.append((f"{a.name}.plate", "box", box_c, half))
+            # the plate as a row of capsules along x (a box is not among the primitives)
+            n = max(a.rows * 2, 2)
+            for k in range(n):
+                y = box_c[1] - half[1] + (k + 0.5) * 2 * half[1] / n
+                obs_c.append([box_c[0] - half[0], y, box_c[2], box_c[0] + half[0], y, box_c[2],
+                              max(t / 2, half[1] / n)])
+            if stem_r > 0:
+                obs_c.append([*(c - [0, 0, t]), c[0], c[1], table_z, stem_r])
+        elif a.type == "cone":
+            half_angle = np.radians(a.half_angle_deg)
+            points.append(PointTarget(a.name, c, pole, half_angle, a.n_points, a.name))
+            rc = 0.025
+            top = c - 0.6 * ball_radius * pole
+            obs_c.append([*(top - rc * pole), *(top - (rc + 0.04) * pole), rc])
+            parts.append((a.name, "cone", c, pole, half_angle, ball_radius, 2 * rc))
+            if stem_r > 0:
+                foot = np.array([c[0], c[1], table_z])
+                obs_c.append([*(top - 0.065 * pole), *foot, stem_r])
+                parts.append((f"{a.name}.stem", "rod", top - 0.065 * pole, foot, stem_r))
+    labels = [s.label for s in spheres] + [p.label for p in points]
+    dup = sorted({x for x in labels if labels.count(x) > 1})
+    if dup:
+        raise ArmcalError(f"{source}: artifacts: duplicate label(s) {', '.join(dup)}")
+    obstacles = Obstacles(np.array(obs_s, float).reshape(-1, 4),
+                          np.array(obs_c, float).reshape(-1, 7), float(table_z))
+    return Layout(tuple(spheres), tuple(points), tuple(lengths), obstacles, tuple(parts))

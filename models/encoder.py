@@ -1,0 +1,137 @@
+"""Encoder model: angle encoders on joints 1..3 and the column's linear scale.
+
+An angle reading is ``quantise(theta + e(theta) + noise)`` with the systematic error
+``e(theta) = sum_k a_k sin(k theta + phi_k)`` (graduation harmonics; the first harmonic is a
+single read head's eccentricity), read noise normal with standard deviation ``noise`` and a
+quantisation step of one count. The column reading is ``quantise(d0 + noise)`` where d0 is
+the ideal scale reading (the column's scale error is geometry: see models.geometry).
+All values SI (rad, m).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+ARCSEC = np.pi / (180 * 3600)
+
+
+@dataclass(frozen=True)
+class AngleEncoder:
+    counts_per_rev: int  # 0 = no quantisation
+    noise: float  # [rad] standard deviation
+    harmonics: tuple[int, ...] = ()
+    amplitudes: tuple[float, ...] = ()  # [rad]
+    phases: tuple[float, ...] = ()  # [rad]
+
+    @property
+    def step(self) -> float:
+        return 2 * np.pi / self.counts_per_rev if self.counts_per_rev else 0.0
+
+    def systematic(self, theta):
+        """e(theta) [rad], any shape."""
+        theta = np.asarray(theta, dtype=float)
+        e = np.zeros_like(theta)
+        for k, a, p in zip(self.harmonics, self.amplitudes, self.phases, strict=True):
+            e = e + a * np.sin(k * theta + p)
+        return e
+
+    def read(self, theta, rng: np.random.Generator | None):
+        """Readings for true angles ``theta`` (draws noise from ``rng`` when given)."""
+        x = np.asarray(theta, dtype=float) + self.systematic(theta)
+        if rng is not None and self.noise > 0:
+            x = x + self.noise * rng.standard_normal(np.shape(x))
+        if self.step:
+            x = np.round(x / self.step) * self.step
+        return x
+
+    def true_from_reading(self, reading):
+        """Angle whose noise-free, unquantised reading is ``reading`` (fixed point)."""
+        r = np.asarray(reading, dtype=float)
+        theta = r.copy()
+        for _ in range(8):
+            theta = r - self.systematic(theta)
+        return theta
+
+
+@dataclass(frozen=True)
+class LinearScale:
+    resolution: float  # [m], 0 = no quantisation
+    noise: float  # [m] standard deviation
+
+    def read(self, d0, rng: np.random.Generator | None):
+        x = np.asarray(d0, dtype=float)
+        if rng is not None and self.noise > 0:
+            x = x + self.noise * rng.standard_normal(np.shape(x))
+        if self.resolution:
+            x = np.round(x / self.resolution) * self.resolution
+        return x
+
+    def true_from_reading(self, reading):
+        return np.asarray(reading, dtype=float)
+
+
+@dataclass(frozen=True)
+class EncoderSet:
+    """The four readers: column scale and three angle encoders."""
+
+    column: LinearScale
+    angles: tuple[AngleEncoder, AngleEncoder, AngleEncoder]
+
+    @property
+    def exact(self) -> bool:
+        """No systematic error (noise and quantisation only)."""
+        return all(not any(e.amplitudes) for e in self.angles)
+
+    def read(self, joints, rng: np.random.Generator | None):
+        """Measured joints (..., 4) from ideal joints (..., 4)."""
+        q = np.asarray(joints, dtype=float)
+        out = np.empty_like(q)
+        out[..., 0] = self.column.read(q[..., 0], rng)
+        for i, e in enumerate(self.angles):
+            out[..., i + 1] = e.read(q[..., i + 1], rng)
+        return out
+
+    def true_from_reading(self, measured):
+        """Ideal joints whose noise-free readings are ``measured`` (..., 4)."""
+        m = np.asarray(measured, dtype=float)
+        out = np.empty_like(m)
+        out[..., 0] = self.column.true_from_reading(m[..., 0])
+        for i, e in enumerate(self.angles):
+            out[..., i + 1] = e.true_from_reading(m[..., i + 1])
+        return out
+
+    def describe(self) -> dict:
+        """JSON-ready description in file units (arcsec, um)."""
+        return {
+            "column": {"resolution_um": self.column.resolution * 1e6,
+                       "noise_um": self.column.noise * 1e6},
+            "angles": [
+                {"counts_per_rev": e.counts_per_rev, "noise_arcsec": e.noise / ARCSEC,
+                 "harmonics": list(e.harmonics),
+                 "amplitudes_arcsec": [a / ARCSEC for a in e.amplitudes],
+                 "phases_rad": list(e.phases)}
+                for e in self.angles
+            ],
+        }
+
+
+def draw_encoders(cfg, rng: np.random.Generator) -> EncoderSet:
+    """Encoders from a :class:`scenarios.config.EncoderConfig`; harmonics drawn from ``rng``."""
+    angles = []
+    for _ in range(3):
+        ks, amps, phs = [], [], []
+        if cfg.eccentricity_arcsec > 0:
+            ks.append(1)
+            amps.append(cfg.eccentricity_arcsec * ARCSEC)
+            phs.append(float(rng.uniform(0, 2 * np.pi)))
+        if cfg.graduation_arcsec > 0:
+            for k in cfg.graduation_harmonics:
+                ks.append(int(k))
+                amps.append(float(cfg.graduation_arcsec * ARCSEC * rng.standard_normal()))
+                phs.append(float(rng.uniform(0, 2 * np.pi)))
+        angles.append(AngleEncoder(cfg.counts_per_rev, cfg.read_noise_arcsec * ARCSEC,
+                                   tuple(ks), tuple(amps), tuple(phs)))
+    column = LinearScale(cfg.column_resolution_um * 1e-6, cfg.column_noise_um * 1e-6)
+    return EncoderSet(column, tuple(angles))

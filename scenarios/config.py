@@ -1,0 +1,352 @@
+"""Scenario files: TOML -> frozen dataclasses, strictly validated.
+
+A scenario says which arm is simulated (nominal data, injected errors, compliance, encoders,
+probe) and which artifacts are probed where and how. Files use metrology units in the key
+names (``*_mm``, ``*_deg``, ``*_arcsec``, ``*_ppm``, ``*_n``); the simulator converts them to SI
+once. Unknown keys, wrong types and out-of-range values raise :class:`calib.ArmcalError` naming
+the file and the key (``scenarios/rigid.toml: errors.angle_deg: expected a number in
+[0, 1], got 3``).
+
+Use :func:`load_scenario` for files and :func:`scenario_from_dict` for dictionaries built in
+code (the suite runner overlays grid values on a base scenario); ``Scenario.to_dict()`` gives
+back a dictionary that :func:`scenario_from_dict` accepts, and ``Scenario.content_hash()`` a
+stable hash of the content (for caching).
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+import tomllib
+import typing
+from dataclasses import dataclass, field, fields, is_dataclass
+from pathlib import Path
+
+from calib.errors import ArmcalError
+
+SCENARIO_DIR = Path(__file__).resolve().parent
+
+
+def _f(default, lo=None, hi=None, choices=None, length=None, doc=""):
+    """A validated field: numeric range [lo, hi], allowed choices, tuple length."""
+    return field(default=default,
+                 metadata={"lo": lo, "hi": hi, "choices": choices, "length": length, "doc": doc})
+
+
+# ------------------------------------------------------------------------------ sections
+@dataclass(frozen=True)
+class FrameError:
+    """Explicit error of one RPY joint frame (added to the nominal parameters)."""
+
+    alpha_deg: float = _f(0.0, -1.0, 1.0)
+    beta_deg: float = _f(0.0, -1.0, 1.0)
+    gamma_deg: float = _f(0.0, -1.0, 1.0)
+    dx_mm: float = _f(0.0, -5.0, 5.0)
+    dy_mm: float = _f(0.0, -5.0, 5.0)
+    dz_mm: float = _f(0.0, -5.0, 5.0)
+
+
+@dataclass(frozen=True)
+class ErrorsConfig:
+    """Injected geometric errors.
+
+    ``mode = "random"``: every RPY frame parameter gets a draw of size ``angle_deg`` /
+    ``length_mm`` (``distribution`` normal: standard deviation; uniform: half-width), joint
+    zeros ``zero_deg`` / ``column_zero_mm``, column tilt (two components) ``column_tilt_deg``
+    and column scale ``column_scale_ppm``. ``mode = "explicit"``: the values of ``frames``
+    (four joint frames), ``zeros_deg``, ``column_zero_mm_value``, ``tilt_x_deg``,
+    ``tilt_y_deg``, ``scale_ppm`` are used as given. ``mode = "none"``: the nominal arm.
+    """
+
+    mode: str = _f("random", choices=("random", "explicit", "none"))
+    distribution: str = _f("normal", choices=("normal", "uniform"))
+    angle_deg: float = _f(0.0, 0.0, 1.0)
+    length_mm: float = _f(0.0, 0.0, 5.0)
+    zero_deg: float = _f(0.0, 0.0, 1.0)
+    column_zero_mm: float = _f(0.0, 0.0, 5.0)
+    column_tilt_deg: float = _f(0.0, 0.0, 1.0)
+    column_scale_ppm: float = _f(0.0, 0.0, 10000.0)
+    frames: tuple[FrameError, ...] = _f((), length=(0, 4))
+    zeros_deg: tuple[float, ...] = _f((0.0, 0.0, 0.0), -1.0, 1.0, length=(3, 3))
+    column_zero_mm_value: float = _f(0.0, -5.0, 5.0)
+    tilt_x_deg: float = _f(0.0, -1.0, 1.0)
+    tilt_y_deg: float = _f(0.0, -1.0, 1.0)
+    scale_ppm: float = _f(0.0, -10000.0, 10000.0)
+
+
+@dataclass(frozen=True)
+class ComplianceConfig:
+    """Link compliance (Gauss-pair bending hinges) and gravity."""
+
+    enabled: bool = _f(False)
+    links: tuple[int, ...] = _f((1, 2, 3), 1, 3, length=(1, 3))
+    torsion: bool = _f(False)
+    axial: bool = _f(False)
+    stiffness_scale: float = _f(1.0, 1e-3, 1e6, doc="multiplies every compliance stiffness")
+    gravity_m_s2: float = _f(9.81, 0.0, 20.0)
+    material: str = _f("", doc="override the links' material (a name in the arm data)")
+
+
+@dataclass(frozen=True)
+class EncoderConfig:
+    """Angle encoders of joints 1..3 and the column's linear scale.
+
+    Graduation error: harmonics ``graduation_harmonics`` with amplitudes drawn (normal,
+    standard deviation ``graduation_arcsec``) and random phases; eccentricity of a single
+    read head: first harmonic of amplitude ``eccentricity_arcsec`` (random phase).
+    """
+
+    counts_per_rev: int = _f(2**20, 0, 2**31, doc="0 = no quantisation")
+    read_noise_arcsec: float = _f(0.0, 0.0, 100.0)
+    graduation_arcsec: float = _f(0.0, 0.0, 100.0)
+    graduation_harmonics: tuple[int, ...] = _f((2, 3, 4), 1, 64, length=(0, 16))
+    eccentricity_arcsec: float = _f(0.0, 0.0, 500.0)
+    column_resolution_um: float = _f(0.1, 0.0, 100.0, doc="0 = no quantisation")
+    column_noise_um: float = _f(0.0, 0.0, 100.0)
+
+
+@dataclass(frozen=True)
+class ProbeConfig:
+    ball_radius_mm: float = _f(2.0, 0.25, 10.0)
+    stylus_length_mm: float = _f(30.0, 1.0, 200.0)
+    stylus_diameter_mm: float = _f(2.5, 0.1, 20.0)
+    force_n: float = _f(0.0, 0.0, 50.0, doc="probing force along the surface normal")
+    max_shank_angle_deg: float = _f(70.0, 1.0, 89.0,
+                                    doc="largest angle between stylus (outward) and normal")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Choice of arm configurations over the redundancy (column height, elbow side)."""
+
+    candidates: int = _f(24, 1, 1000, doc="column heights tried per touch")
+    clearance_mm: float = _f(2.0, 0.0, 100.0)
+    table_z_mm: float = _f(-300.0, -2000.0, 2000.0)
+    column_margin_mm: float = _f(5.0, 0.0, 200.0, doc="keep d0 this far from its limits")
+    joint_margin_deg: float = _f(2.0, 0.0, 45.0)
+
+
+@dataclass(frozen=True)
+class ArtifactConfig:
+    """One artifact placement.
+
+    type: sphere | ball_bar | ball_plate | cone. Positions are of sphere/seat centres [mm].
+    Touch plans (spheres): ``plan = "paper40" | "iso25" | "random"`` (``n_points`` for random)
+    over the cap of half-angle ``cap_deg`` around ``pole``. Cone seat: ``n_points``
+    articulations at the seat's ball-centre point.
+    """
+
+    type: str = _f("sphere", choices=("sphere", "ball_bar", "ball_plate", "cone"))
+    name: str = _f("")
+    center_mm: tuple[float, ...] = _f((450.0, 0.0, 0.0), -3000.0, 3000.0, length=(3, 3))
+    radius_mm: float = _f(12.7, 1.0, 100.0, doc="artifact sphere radius")
+    stem_diameter_mm: float = _f(8.0, 0.0, 100.0)
+    plan: str = _f("paper40", choices=("paper40", "iso25", "random"))
+    n_points: int = _f(25, 1, 10000)
+    pole: tuple[float, ...] = _f((0.0, 0.0, 1.0), -1.0, 1.0, length=(3, 3))
+    cap_deg: float = _f(80.0, 0.0, 180.0)
+    length_mm: float = _f(300.0, 10.0, 3000.0, doc="ball bar: calibrated centre distance")
+    direction: tuple[float, ...] = _f((0.0, 1.0, 0.0), -1.0, 1.0, length=(3, 3))
+    bar_diameter_mm: float = _f(10.0, 0.0, 100.0)
+    rows: int = _f(2, 1, 20, doc="ball plate")
+    cols: int = _f(2, 1, 20, doc="ball plate")
+    pitch_mm: float = _f(100.0, 10.0, 1000.0, doc="ball plate")
+    plate_thickness_mm: float = _f(15.0, 1.0, 200.0)
+    stem_length_mm: float = _f(20.0, 0.0, 1000.0, doc="ball plate: sphere centre above plate")
+    half_angle_deg: float = _f(45.0, 10.0, 80.0, doc="cone seat half-angle")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str = _f("scenario")
+    description: str = _f("")
+    seed: int = _f(0, 0, 2**63 - 1)
+    workers: int = _f(1, 1, 256)
+    arm: str = _f("paper_arm", doc="arm data file in models/data (without .toml)")
+    errors: ErrorsConfig = field(default_factory=ErrorsConfig)
+    compliance: ComplianceConfig = field(default_factory=ComplianceConfig)
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    probe: ProbeConfig = field(default_factory=ProbeConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    artifacts: tuple[ArtifactConfig, ...] = _f((), length=(1, 64))
+    source: str = field(default="<memory>", compare=False)
+
+    def __post_init__(self):
+        names = [a.name for a in self.artifacts]
+        for i, a in enumerate(self.artifacts):
+            if not a.name:
+                raise ArmcalError(f"{self.source}: artifacts[{i}].name: expected a label")
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ArmcalError(f"{self.source}: artifacts: duplicate name(s) {', '.join(dup)}")
+        if self.errors.mode == "explicit" and len(self.errors.frames) not in (0, 4):
+            raise ArmcalError(f"{self.source}: errors.frames: expected 0 or 4 joint frames")
+
+    def to_dict(self) -> dict:
+        """Plain dictionary (lists, no source) accepted by :func:`scenario_from_dict`."""
+        return _to_plain(self)
+
+    def content_hash(self) -> str:
+        """SHA-256 (hex) of the canonical JSON of :meth:`to_dict` — stable across runs."""
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def replace(self, overrides: dict) -> Scenario:
+        """A new scenario with ``overrides`` (nested dict, or dotted keys) merged in."""
+        return scenario_from_dict(merge(self.to_dict(), overrides), self.source)
+
+
+# ------------------------------------------------------------------------------ parsing
+def _to_plain(obj):
+    if is_dataclass(obj):
+        return {f.name: _to_plain(getattr(obj, f.name)) for f in fields(obj)
+                if f.name != "source"}
+    if isinstance(obj, tuple | list):
+        return [_to_plain(v) for v in obj]
+    return obj
+
+
+def merge(base: dict, overrides: dict) -> dict:
+    """Deep-merge ``overrides`` into a copy of ``base``; keys may be dotted (``errors.angle_deg``)."""
+    out = copy.deepcopy(base)
+    for key, value in overrides.items():
+        parts = key.split(".")
+        node = out
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise ArmcalError(f"override {key!r}: {p!r} is not a table")
+        last = parts[-1]
+        if isinstance(value, dict) and isinstance(node.get(last), dict):
+            node[last] = merge(node[last], value)
+        else:
+            node[last] = copy.deepcopy(value)
+    return out
+
+
+def _describe(lo, hi) -> str:
+    if lo is not None and hi is not None:
+        return f" in [{lo}, {hi}]"
+    if lo is not None:
+        return f" >= {lo}"
+    return ""
+
+
+def _scalar(tp, v, meta, where):
+    lo, hi, choices = meta.get("lo"), meta.get("hi"), meta.get("choices")
+    if tp is bool:
+        if not isinstance(v, bool):
+            raise ArmcalError(f"{where}: expected true or false, got {v!r}")
+        return v
+    if tp is int:
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ArmcalError(f"{where}: expected an integer{_describe(lo, hi)}, got {v!r}")
+    elif tp is float:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise ArmcalError(f"{where}: expected a number{_describe(lo, hi)}, got {v!r}")
+        v = float(v)
+    elif tp is str:
+        if not isinstance(v, str):
+            raise ArmcalError(f"{where}: expected a string, got {v!r}")
+        if choices and v not in choices:
+            raise ArmcalError(f"{where}: expected one of {', '.join(choices)}, got {v!r}")
+        return v
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        raise ArmcalError(f"{where}: expected a number{_describe(lo, hi)}, got {v!r}")
+    return v
+
+
+def _build(cls, d, where: str, source: str):
+    if not isinstance(d, dict):
+        raise ArmcalError(f"{where}: expected a table, got {d!r}")
+    hints = typing.get_type_hints(cls)
+    known = {f.name: f for f in fields(cls) if f.name != "source"}
+    unknown = sorted(set(d) - set(known))
+    if unknown:
+        raise ArmcalError(
+            f"{where}: unknown key(s) {', '.join(unknown)}; expected one of {', '.join(known)}"
+        )
+    kwargs = {}
+    for name, v in d.items():
+        tp, meta = hints[name], known[name].metadata
+        key = f"{where}.{name}" if where != source else f"{source}: {name}"
+        if is_dataclass(tp):
+            kwargs[name] = _build(tp, v, key, source)
+            continue
+        if typing.get_origin(tp) is tuple:
+            (elem, _) = typing.get_args(tp)
+            if not isinstance(v, list | tuple):
+                raise ArmcalError(f"{key}: expected an array, got {v!r}")
+            n = meta.get("length")
+            if n is not None:
+                if not n[0] <= len(v) <= n[1]:
+                    want = str(n[0]) if n[0] == n[1] else f"{n[0]}..{n[1]}"
+                    raise ArmcalError(f"{key}: expected {want} entries, got {len(v)}")
+            if is_dataclass(elem):
+                kwargs[name] = tuple(_build(elem, x, f"{key}[{i}]", source)
+                                     for i, x in enumerate(v))
+            else:
+                kwargs[name] = tuple(_scalar(elem, x, meta, f"{key}[{i}]")
+                                     for i, x in enumerate(v))
+            continue
+        kwargs[name] = _scalar(tp, v, meta, key)
+    return cls(**kwargs)
+
+
+def scenario_from_dict(d: dict, source: str = "<memory>") -> Scenario:
+    """Build a validated :class:`Scenario` from a dictionary (TOML layout)."""
+    if not isinstance(d, dict):
+        raise ArmcalError(f"{source}: expected a table")
+    d = dict(d)
+    d.pop("source", None)
+    # error messages name "file: section.key"
+    top = _build_top(d, source)
+    return top
+
+
+def _build_top(d: dict, source: str) -> Scenario:
+    hints = typing.get_type_hints(Scenario)
+    known = {f.name: f for f in fields(Scenario) if f.name != "source"}
+    unknown = sorted(set(d) - set(known))
+    if unknown:
+        raise ArmcalError(
+            f"{source}: unknown key(s) {', '.join(unknown)}; expected one of {', '.join(known)}"
+        )
+    if "artifacts" not in d:
+        raise ArmcalError(f"{source}: artifacts: expected at least one [[artifacts]] table")
+    kwargs = {}
+    for name, v in d.items():
+        tp, meta = hints[name], known[name].metadata
+        where = f"{source}: {name}"
+        if is_dataclass(tp):
+            kwargs[name] = _build(tp, v, where, source)
+        elif name == "artifacts":
+            if not isinstance(v, list) or not (1 <= len(v) <= 64):
+                raise ArmcalError(f"{where}: expected 1..64 [[artifacts]] tables")
+            kwargs[name] = tuple(_build(ArtifactConfig, x, f"{where}[{i}]", source)
+                                 for i, x in enumerate(v))
+        else:
+            kwargs[name] = _scalar(tp, v, meta, where)
+    return Scenario(**kwargs, source=source)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario TOML file (a bare name looks in ``scenarios/``)."""
+    p = Path(path)
+    if not p.exists() and not p.suffix and (SCENARIO_DIR / f"{p}.toml").exists():
+        p = SCENARIO_DIR / f"{p}.toml"
+    try:
+        with open(p, "rb") as f:
+            d = tomllib.load(f)
+    except OSError as e:
+        raise ArmcalError(f"{path}: cannot read scenario file ({e.strerror})") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ArmcalError(f"{path}: not valid TOML ({e})") from None
+    return scenario_from_dict(d, str(path))
+
+
+def builtin_scenarios() -> list[str]:
+    """Names of the scenario files shipped in ``scenarios/``."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))

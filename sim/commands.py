@@ -1,0 +1,53 @@
+"""The ``armcal simulate`` and ``armcal export`` commands (wired into the CLI by scenarios.cli)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from calib.io import ProbeData, atomic_write_text, dumps, write_probe_csv
+from scenarios.config import load_scenario
+
+from .dataset import read_dataset, write_dataset
+from .probing import simulate_scenario
+
+
+def simulate(scenario_path: str, out_path: str, seed: int | None = None,
+             workers: int | None = None, progress: bool = True) -> dict:
+    """Simulate ``scenario_path`` into the MCAP dataset ``out_path``; returns a summary."""
+    t0 = time.perf_counter()
+    sc = load_scenario(scenario_path)
+    result = simulate_scenario(sc, seed, workers=workers, progress=progress)
+    write_dataset(out_path, result)
+    lay = result.world.layout
+    return {
+        "scenario": sc.name,
+        "seed": result.world.seed,
+        "out": str(out_path),
+        "n_touches": len(result.touches),
+        "placements": [s.label for s in lay.spheres] + [p.label for p in lay.points],
+        "rpy_exact": result.world.rpy_exact,
+        "max_deflection_um": float(np.max(np.linalg.norm(result.deflections, axis=1)) * 1e6),
+        "simulate_seconds": result.seconds,
+        "seconds": time.perf_counter() - t0,
+    }
+
+
+def export(mcap_path: str, csv_path: str | None = None, truth_path: str | None = None) -> None:
+    """Export a dataset's probes to the probe CSV (plus true joints and tip [mm]) and its truth."""
+    ds = read_dataset(mcap_path)
+    if csv_path:
+        extra = {
+            "true_d0_mm": ds.joints_true[:, 0] * 1e3,
+            "true_theta1_rad": ds.joints_true[:, 1],
+            "true_theta2_rad": ds.joints_true[:, 2],
+            "true_theta3_rad": ds.joints_true[:, 3],
+            "true_x_mm": ds.tips[:, 0] * 1e3,
+            "true_y_mm": ds.tips[:, 1] * 1e3,
+            "true_z_mm": ds.tips[:, 2] * 1e3,
+            "deflection_um": np.linalg.norm(ds.deflections, axis=1) * 1e6,
+        }
+        write_probe_csv(csv_path, ProbeData(ds.labels, ds.measured, mcap_path), extra)
+    if truth_path:
+        atomic_write_text(truth_path, dumps(ds.truth))

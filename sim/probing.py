@@ -1,0 +1,272 @@
+"""Probing: touch tasks per placement, the solve of each touch, and whole-scenario runs."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from calib.errors import ArmcalError
+from scenarios.config import Scenario
+
+from . import plans
+from .planner import candidates
+from .statics import ArmSolver, NotConverged
+from .world import World, build_world, stream
+
+
+@dataclass(frozen=True)
+class TouchTask:
+    """One intended touch. target: probe-centre position (3,) [m]; normal: outward unit
+    surface normal (3,) (the reaction force on the probe is force * normal)."""
+
+    index: int
+    placement: int
+    touch: int  # index within the placement
+    label: str
+    kind: str  # "sphere" | "point"
+    target: np.ndarray
+    normal: np.ndarray
+    max_shank: float  # [rad]
+
+
+def touch_tasks(world: World) -> list[TouchTask]:
+    """Every touch of the scenario in order (placements in file order)."""
+    tasks: list[TouchTask] = []
+    lay, sc = world.layout, world.scenario
+    rb = world.probe.ball_radius
+    max_shank = np.radians(sc.probe.max_shank_angle_deg)
+    groups = [(s.label, s) for s in lay.spheres] + [(p.label, p) for p in lay.points]
+    for p_idx, (label, t) in enumerate(groups):
+        if hasattr(t, "radius"):
+            normals = plans.cap_normals(t.plan, t.n_points, t.pole, t.cap, stream(world.seed, 3, p_idx))
+            targets = t.center + (t.radius + rb) * normals
+            kind, shank = "sphere", max_shank
+        else:
+            normals = np.tile(t.axis, (t.n_points, 1))
+            targets = np.tile(t.point, (t.n_points, 1))
+            kind, shank = "point", min(max_shank, np.pi / 2 - t.half_angle)
+        for j in range(len(normals)):
+            tasks.append(TouchTask(len(tasks), p_idx, j, label, kind, targets[j], normals[j],
+                                   shank))
+    return tasks
+
+
+@dataclass(frozen=True)
+class TouchRecord:
+    """The outcome of one touch (SI). joints_true: ideal (error-free) readings;
+    measured: encoder readings; tip: true probe centre; deflection: tip minus the rigid arm's
+    probe centre at the same joints; force: reaction on the probe [N]."""
+
+    index: int
+    label: str
+    kind: str
+    measured: np.ndarray
+    joints_true: np.ndarray
+    travel: float
+    tip: np.ndarray
+    deflection: np.ndarray
+    force: np.ndarray
+    normal: np.ndarray
+    iterations: int
+    compliance: np.ndarray  # (nc,) compliance dof values at equilibrium
+
+
+class Prober:
+    """Solves touches of one world (one MjData: one per process)."""
+
+    def __init__(self, world: World):
+        self.world = world
+        self.solver = ArmSolver(world.spec().compile())
+        self.nominal = world.nominal_arm()
+        self.scale = 1.0 + world.geometry.scale
+
+    def run(self, task: TouchTask) -> TouchRecord:
+        w, pl = self.world, self.world.scenario.planner
+        rng = stream(w.seed, 2, task.placement, task.touch)
+        cands = candidates(self.nominal, task.target, task.normal, w.layout.obstacles, rng,
+                           n_heights=pl.candidates, max_shank=task.max_shank,
+                           clearance=pl.clearance_mm * 1e-3, stylus_clearance=0.2e-3,
+                           column_margin=pl.column_margin_mm * 1e-3,
+                           joint_margin=np.radians(pl.joint_margin_deg))
+        if not len(cands):  # marginal target: search the column height densely
+            cands = candidates(self.nominal, task.target, task.normal, w.layout.obstacles, rng,
+                               n_heights=pl.candidates, max_shank=task.max_shank,
+                               clearance=pl.clearance_mm * 1e-3, stylus_clearance=0.2e-3,
+                               column_margin=pl.column_margin_mm * 1e-3,
+                               joint_margin=np.radians(pl.joint_margin_deg), dense=True)
+        where = (f"{w.scenario.source}: placement {task.label!r} touch {task.touch} "
+                 f"(normal {np.round(task.normal, 3).tolist()})")
+        if not len(cands):
+            raise ArmcalError(f"{where}: unreachable: no collision-free configuration with the "
+                              f"stylus within {np.degrees(task.max_shank):.0f} deg of the "
+                              "normal; move the artifact or shrink its cap")
+        force = w.force * task.normal
+        order = rng.permutation(len(cands))
+        for k in order[:4]:
+            q0 = cands[k].copy()
+            q0[0] *= self.scale  # nominal d0 as true travel
+            try:
+                eq = self.solver.touch(task.target, force, q0)
+                break
+            except NotConverged:
+                continue
+        else:
+            raise ArmcalError(f"{where}: the true arm's IK did not converge")
+        joints_true = eq.joints.copy()
+        joints_true[0] = eq.joints[0] / self.scale
+        measured = w.encoders.read(joints_true, rng)
+        rigid = self.solver.rigid_tip(eq.joints)
+        return TouchRecord(task.index, task.label, task.kind, measured, joints_true,
+                           float(eq.joints[0]), eq.tip, eq.tip - rigid, force, task.normal,
+                           eq.iterations, eq.compliance.copy())
+
+
+# ------------------------------------------------------------------------------ parallel
+_PROBER: Prober | None = None
+
+
+def _init_worker(scenario_dict, source, seed):
+    for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[v] = "1"
+    from scenarios.config import scenario_from_dict
+    global _PROBER
+    _PROBER = Prober(build_world(scenario_from_dict(scenario_dict, source), seed))
+
+
+def _run_chunk(tasks):
+    out = []
+    for t in tasks:
+        try:
+            out.append(_PROBER.run(t))
+        except ArmcalError as e:
+            return ("error", str(e))
+    return ("ok", out)
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """A simulated dataset in memory (SI); see :func:`simulate_scenario`."""
+
+    world: World
+    touches: tuple[TouchRecord, ...]
+    seconds: float
+
+    @property
+    def labels(self) -> np.ndarray:
+        return np.array([t.label for t in self.touches], dtype=object)
+
+    def _stack(self, attr):
+        return np.array([getattr(t, attr) for t in self.touches], dtype=float)
+
+    @property
+    def measured(self) -> np.ndarray:
+        """(N, 4) encoder readings (d0 [m], theta [rad])."""
+        return self._stack("measured")
+
+    @property
+    def joints_true(self) -> np.ndarray:
+        return self._stack("joints_true")
+
+    @property
+    def tips(self) -> np.ndarray:
+        return self._stack("tip")
+
+    @property
+    def deflections(self) -> np.ndarray:
+        return self._stack("deflection")
+
+    def probes(self):
+        from calib.io import ProbeData
+        return ProbeData(self.labels, self.measured, f"<simulated {self.world.scenario.name}>")
+
+    def truth(self) -> dict:
+        from .truth import truth_dict
+        return truth_dict(self.world)
+
+
+def simulate_scenario(scenario: Scenario, seed: int | None = None, workers: int | None = None,
+                      progress: bool = False) -> SimResult:
+    """Simulate every touch of ``scenario``. Results are identical for any ``workers``."""
+    t0 = time.perf_counter()
+    world = build_world(scenario, seed)
+    tasks = touch_tasks(world)
+    workers = scenario.workers if workers is None else int(workers)
+    workers = max(1, min(workers, len(tasks)))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(tasks), file=sys.stderr, desc=f"simulate {scenario.name}",
+                   unit="touch", leave=False)
+    records: list[TouchRecord] = []
+    if workers == 1:
+        prober = Prober(world)
+        for t in tasks:
+            records.append(prober.run(t))
+            if bar:
+                bar.update()
+    else:
+        size = max(1, min(32, len(tasks) // (4 * workers)))
+        chunks = [tasks[i:i + size] for i in range(0, len(tasks), size)]
+        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        with ctx.Pool(workers, _init_worker,
+                      (scenario.to_dict(), scenario.source, world.seed)) as pool:
+            for status, out in pool.imap(_run_chunk, chunks):
+                if status == "error":
+                    raise ArmcalError(out)
+                records.extend(out)
+                if bar:
+                    bar.update(len(out))
+    if bar:
+        bar.close()
+    return SimResult(world, tuple(records), time.perf_counter() - t0)
+
+
+# ------------------------------------------------------------------------------ true arm
+class TrueArm:
+    """The true arm of a world, for scoring: true probe centres for any joints.
+
+    ``tip(joints_true)`` takes ideal (error-free) readings (N, 4); ``tip_from_measured``
+    first removes the encoders' systematic errors (not their noise). ``force`` (3,) or
+    (N, 3) [N] is a load at the probe centre (default: gravity only).
+    """
+
+    def __init__(self, world: World):
+        self.world = world
+        self.solver = ArmSolver(world.spec().compile())
+        self.scale = 1.0 + world.geometry.scale
+
+    def tip(self, joints_true, force=None) -> np.ndarray:
+        q = np.atleast_2d(np.asarray(joints_true, float))
+        f = np.zeros((len(q), 3)) if force is None else np.broadcast_to(force, (len(q), 3))
+        out = np.empty((len(q), 3))
+        for i, (qi, fi) in enumerate(zip(q, f, strict=True)):
+            qq = qi.copy()
+            qq[0] *= self.scale
+            out[i] = self.solver.equilibrium(qq, fi).tip
+        return out
+
+    def rigid_tip(self, joints_true) -> np.ndarray:
+        q = np.atleast_2d(np.asarray(joints_true, float)).copy()
+        q[:, 0] *= self.scale
+        return np.array([self.solver.rigid_tip(qi) for qi in q])
+
+    def tip_from_measured(self, measured, force=None) -> np.ndarray:
+        return self.tip(self.world.encoders.true_from_reading(measured), force)
+
+    def random_joints(self, n: int, rng: np.random.Generator, margin: float = 0.05) -> np.ndarray:
+        """(n, 4) random ideal joint readings inside the joint ranges (``margin`` fraction
+        of each range kept free at both ends)."""
+        r = self.world.arm.joint_ranges
+        lo = r[:, 0] + margin * (r[:, 1] - r[:, 0])
+        hi = r[:, 1] - margin * (r[:, 1] - r[:, 0])
+        return rng.uniform(lo, hi, (n, 4))
+
+
+def true_tips(scenario: Scenario, seed: int | None, measured_joints, force=None) -> np.ndarray:
+    """True probe centres (N, 3) [m] for measured joints (N, 4), encoder systematics removed."""
+    return TrueArm(build_world(scenario, seed)).tip_from_measured(measured_joints, force)

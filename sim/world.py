@@ -1,0 +1,86 @@
+"""A scenario made concrete: the drawn true geometry, encoders and artifact layout.
+
+Every random draw comes from ``numpy.random.SeedSequence(seed, spawn_key=...)`` streams:
+``(0,)`` geometry errors, ``(1,)`` encoder harmonics, ``(3, p)`` the random touch plan of
+placement p, ``(2, p, t)`` configuration choice and read noise of touch t of placement p.
+So the same seed gives the same arm, and a touch's result does not depend on which process
+simulates it or in which order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from models.arm import ArmData, load_arm
+from models.artifacts import Layout, layout
+from models.builder import ComplianceSpec, ProbeSpec, build_arm_spec
+from models.encoder import EncoderSet, draw_encoders
+from models.geometry import TrueGeometry, draw_geometry
+from scenarios.config import Scenario
+
+from .planner import NominalArm
+
+
+def stream(seed: int, *key: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=tuple(key)))
+
+
+@dataclass(frozen=True)
+class World:
+    """Everything that is true about one simulated run (SI)."""
+
+    scenario: Scenario
+    seed: int
+    arm: ArmData
+    geometry: TrueGeometry
+    encoders: EncoderSet
+    layout: Layout
+    probe: ProbeSpec
+    compliance: ComplianceSpec | None
+    gravity: float
+    force: float  # probing force [N]
+
+    @property
+    def rpy_exact(self) -> bool:
+        return self.geometry.rpy_exact and self.encoders.exact and self.compliance is None
+
+    def spec(self, with_artifacts: bool = False) -> mujoco.MjSpec:
+        """MjSpec of the true arm (errors + compliance)."""
+        return build_arm_spec(self.arm, self.geometry, self.probe, self.compliance,
+                              self.gravity, self.layout if with_artifacts else None,
+                              name=f"{self.scenario.name}_true")
+
+    def nominal_spec(self, with_artifacts: bool = False) -> mujoco.MjSpec:
+        """MjSpec of the nominal, rigid arm."""
+        return build_arm_spec(self.arm, TrueGeometry(self.arm.nominal_rpy), self.probe, None,
+                              self.gravity, self.layout if with_artifacts else None,
+                              name=f"{self.scenario.name}_nominal")
+
+    def nominal_arm(self) -> NominalArm:
+        return NominalArm.from_rpy(self.arm.nominal_rpy, self.arm.joint_ranges,
+                                   [lk.outer_diameter / 2 for lk in self.arm.links], self.probe)
+
+
+def build_world(scenario: Scenario, seed: int | None = None) -> World:
+    """Draw the true arm of ``scenario`` (``seed`` overrides ``scenario.seed``)."""
+    seed = scenario.seed if seed is None else int(seed)
+    arm = load_arm(scenario.arm)
+    geometry = draw_geometry(arm.nominal_rpy, scenario.errors, stream(seed, 0))
+    encoders = draw_encoders(scenario.encoder, stream(seed, 1))
+    p = scenario.probe
+    probe = ProbeSpec(p.ball_radius_mm * 1e-3, p.stylus_length_mm * 1e-3,
+                      p.stylus_diameter_mm * 0.5e-3)
+    c = scenario.compliance
+    compliance = (ComplianceSpec(tuple(c.links), c.torsion, c.axial, c.stiffness_scale,
+                                 c.material) if c.enabled else None)
+    if c.material and c.material not in arm.materials:
+        from calib.errors import ArmcalError
+        raise ArmcalError(f"{scenario.source}: compliance.material: expected one of "
+                          f"{', '.join(arm.materials)}, got {c.material!r}")
+    lay = layout(scenario.artifacts, probe.ball_radius, scenario.planner.table_z_mm * 1e-3,
+                 scenario.source)
+    return World(scenario, seed, arm, geometry, encoders, lay, probe, compliance,
+                 c.gravity_m_s2, p.force_n)
