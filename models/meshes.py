@@ -8,7 +8,7 @@ from functools import lru_cache
 import numpy as np
 import trimesh
 
-SECTIONS = 64
+SECTIONS = 256
 
 
 @dataclass(frozen=True)

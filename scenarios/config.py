@@ -254,7 +254,8 @@ def _scalar(tp, v, meta, where):
             raise ArmcalError(f"{where}: expected one of {', '.join(choices)}, got {v!r}")
         return v
     if (lo is not None and v < lo) or (hi is not None and v > hi):
-        raise ArmcalError(f"{where}: expected a number{_describe(lo, hi)}, got {v!r}")
+        kind = "an integer" if tp is int else "a number"
+        raise ArmcalError(f"{where}: expected {kind}{_describe(lo, hi)}, got {v!r}")
     return v
 
 
@@ -347,6 +348,9 @@ def load_scenario(path: str | Path) -> Scenario:
     return scenario_from_dict(d, str(path))
 
 
+BUILTIN = ("rigid", "paper", "compliant", "multi-sphere", "complete")
+
+
 def builtin_scenarios() -> list[str]:
     """Names of the scenario files shipped in ``scenarios/``."""
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+    return [n for n in BUILTIN if (SCENARIO_DIR / f"{n}.toml").exists()]

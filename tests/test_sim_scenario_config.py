@@ -1,0 +1,64 @@
+"""Scenario TOML: every shipped scenario loads; bad keys/values/TOML are rejected by name."""
+
+import pytest
+
+from calib import ArmcalError
+from scenarios.config import builtin_scenarios, load_scenario, merge, scenario_from_dict
+
+
+def test_builtin_scenarios_load_and_round_trip():
+    names = builtin_scenarios()
+    assert set(names) == {"rigid", "paper", "compliant", "multi-sphere", "complete"}
+    for n in names:
+        sc = load_scenario(n)
+        again = scenario_from_dict(sc.to_dict())
+        assert again == sc and again.content_hash() == sc.content_hash()
+    assert len(load_scenario("paper").artifacts) == 1
+    assert len(load_scenario("multi-sphere").artifacts) == 4
+    assert load_scenario("compliant").compliance.enabled
+    assert load_scenario("compliant").probe.force_n == 0.2
+    c = load_scenario("complete").errors
+    assert c.column_tilt_deg > 0 and c.column_scale_ppm > 0
+    r = load_scenario("rigid")
+    assert not r.compliance.enabled and r.errors.column_tilt_deg == 0
+
+
+def test_overrides_change_hash():
+    sc = load_scenario("paper")
+    other = sc.replace({"errors.angle_deg": 0.01})
+    assert other.errors.angle_deg == 0.01 and other.content_hash() != sc.content_hash()
+    assert merge({"a": {"b": 1}}, {"a.c": 2}) == {"a": {"b": 1, "c": 2}}
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    return p
+
+
+ART = '\n[[artifacts]]\nname = "S"\n'
+
+
+@pytest.mark.parametrize("text, pattern", [
+    ('name = "x"\nbogus = 1\n' + ART, r"bad.toml: unknown key\(s\) bogus"),
+    ('[errors]\nangel_deg = 0.1\n' + ART, r"bad.toml: errors: unknown key\(s\) angel_deg"),
+    ('[errors]\nangle_deg = 3.0\n' + ART, r"errors.angle_deg: expected a number in \[0.0, 1.0\]"),
+    ('[errors]\nmode = "wild"\n' + ART, r"errors.mode: expected one of random, explicit, none"),
+    ('[probe]\nforce_n = "lots"\n' + ART, r"probe.force_n: expected a number"),
+    ('[compliance]\nenabled = 1\n' + ART, r"compliance.enabled: expected true or false"),
+    ('seed = -1\n' + ART, r"bad.toml: seed: expected an integer"),
+    (ART + 'center_mm = [1.0, 2.0]\n', r"artifacts\[0\].center_mm: expected 3 entries"),
+    (ART + 'plan = "spiral"\n', r"artifacts\[0\].plan: expected one of"),
+    (ART + 'colour = "red"\n', r"artifacts\[0\]: unknown key\(s\) colour"),
+    ('name = "x"\n', r"artifacts: expected at least one"),
+    ('name = "x\n', r"bad.toml: not valid TOML"),
+    (ART + ART, r"duplicate name"),
+])
+def test_bad_scenarios_are_rejected_naming_the_key(tmp_path, text, pattern):
+    with pytest.raises(ArmcalError, match=pattern):
+        load_scenario(_write(tmp_path, text))
+
+
+def test_missing_file():
+    with pytest.raises(ArmcalError, match="no_such.toml: cannot read"):
+        load_scenario("no_such.toml")
