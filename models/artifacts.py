@@ -58,13 +58,17 @@ class Obstacles:
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance (...,) of points (..., 3) to the nearest obstacle surface [m]."""
         d = points[..., 2] - self.table_z
-        for s in self.spheres:
-            d = np.minimum(d, np.linalg.norm(points - s[:3], axis=-1) - s[3])
-        for c in self.capsules:
-            a, b, r = c[:3], c[3:6], c[6]
-            ab = b - a
-            t = np.clip(((points - a) @ ab) / (ab @ ab), 0.0, 1.0)
-            d = np.minimum(d, np.linalg.norm(points - a - t[..., None] * ab, axis=-1) - r)
+        p = points[..., None, :]
+        if len(self.spheres):
+            ds = np.sqrt(np.sum((p - self.spheres[:, :3]) ** 2, axis=-1)) - self.spheres[:, 3]
+            d = np.minimum(d, ds.min(axis=-1))
+        if len(self.capsules):
+            a, ab, r = self.capsules[:, :3], self.capsules[:, 3:6] - self.capsules[:, :3], \
+                self.capsules[:, 6]
+            t = np.clip(np.sum((p - a) * ab, axis=-1) / np.sum(ab * ab, axis=-1), 0.0, 1.0)
+            off = p - a - t[..., None] * ab
+            dc = np.sqrt(np.sum(off * off, axis=-1)) - r
+            d = np.minimum(d, dc.min(axis=-1))
         return d
 
 

@@ -122,11 +122,12 @@ def candidates(arm: NominalArm, target, normal, obstacles, rng, *, n_heights: in
     if not len(q):
         return q
     pts, rad, kind, tip, u = arm.points(q)
-    # stylus within max_shank of the normal (shank outward = -u)
+    # stylus within max_shank of the normal (shank outward = -u): cheap test first
     axis = normal if shank_axis is None else shank_axis
     ok = (-u @ axis) >= np.cos(max_shank)
-    # elbow singularity: J2 - J1 and J3 - J2 not aligned
+    q, pts = q[ok], pts[ok]
+    if not len(q):
+        return q
     dist = obstacles.distance(pts) - rad
     need = np.where(kind == 3, stylus_clearance, clearance)
-    ok &= np.all(dist >= need, axis=1)
-    return q[ok]
+    return q[np.all(dist >= need, axis=1)]
