@@ -91,13 +91,22 @@ def load_arm(name: str = "paper_arm") -> ArmData:
     where = str(path)
     try:
         materials = {
-            k: Material(k, v["youngs_modulus_gpa"] * 1e9, v["shear_modulus_gpa"] * 1e9,
-                        v["density_kg_m3"], tuple(v.get("rgba", (0.5, 0.5, 0.5, 1.0))))
+            k: Material(
+                k,
+                v["youngs_modulus_gpa"] * 1e9,
+                v["shear_modulus_gpa"] * 1e9,
+                v["density_kg_m3"],
+                tuple(v.get("rgba", (0.5, 0.5, 0.5, 1.0))),
+            )
             for k, v in d["materials"].items()
         }
         links = tuple(
-            LinkTube(x["name"], materials[x["material"]], x["outer_diameter_mm"] * 1e-3,
-                     x["inner_diameter_mm"] * 1e-3)
+            LinkTube(
+                x["name"],
+                materials[x["material"]],
+                x["outer_diameter_mm"] * 1e-3,
+                x["inner_diameter_mm"] * 1e-3,
+            )
             for x in d["links"]
         )
         h = d["housings"]

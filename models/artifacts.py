@@ -63,8 +63,11 @@ class Obstacles:
             ds = np.sqrt(np.sum((p - self.spheres[:, :3]) ** 2, axis=-1)) - self.spheres[:, 3]
             d = np.minimum(d, ds.min(axis=-1))
         if len(self.capsules):
-            a, ab, r = self.capsules[:, :3], self.capsules[:, 3:6] - self.capsules[:, :3], \
-                self.capsules[:, 6]
+            a, ab, r = (
+                self.capsules[:, :3],
+                self.capsules[:, 3:6] - self.capsules[:, :3],
+                self.capsules[:, 6],
+            )
             t = np.clip(np.sum((p - a) * ab, axis=-1) / np.sum(ab * ab, axis=-1), 0.0, 1.0)
             off = p - a - t[..., None] * ab
             dc = np.sqrt(np.sum(off * off, axis=-1)) - r
@@ -116,10 +119,13 @@ def layout(artifacts, ball_radius: float, table_z: float, source: str = "scenari
         cap = np.radians(a.cap_deg)
         stem_r = a.stem_diameter_mm * 0.5e-3
 
-        def sphere(label, center, with_stem=True):
+        def sphere(
+            label, center, with_stem=True, r=r, where=where, a=a, pole=pole, cap=cap, stem_r=stem_r
+        ):
             if center[2] - r <= table_z:
-                raise ArmcalError(f"{where}: sphere {label} is below the table "
-                                  f"(table_z_mm = {table_z * 1e3})")
+                raise ArmcalError(
+                    f"{where}: sphere {label} is below the table (table_z_mm = {table_z * 1e3})"
+                )
             spheres.append(SphereTarget(label, center, r, a.plan, a.n_points, pole, cap, a.name))
             obs_s.append([*center, r])
             parts.append((label, "sphere", center, r))
@@ -152,8 +158,11 @@ def layout(artifacts, ball_radius: float, table_z: float, source: str = "scenari
             grid = {}
             for ir in range(a.rows):
                 for jc in range(a.cols):
-                    x = c + [(jc - (a.cols - 1) / 2) * pitch, (ir - (a.rows - 1) / 2) * pitch,
-                             h + r]
+                    x = c + [
+                        (jc - (a.cols - 1) / 2) * pitch,
+                        (ir - (a.rows - 1) / 2) * pitch,
+                        h + r,
+                    ]
                     lab = f"{a.name}.r{ir}c{jc}"
                     grid[ir, jc] = lab
                     sphere(lab, x, with_stem=False)
@@ -172,8 +181,17 @@ def layout(artifacts, ball_radius: float, table_z: float, source: str = "scenari
             n = max(a.rows * 2, 2)
             for k in range(n):
                 y = box_c[1] - half[1] + (k + 0.5) * 2 * half[1] / n
-                obs_c.append([box_c[0] - half[0], y, box_c[2], box_c[0] + half[0], y, box_c[2],
-                              max(t / 2, half[1] / n)])
+                obs_c.append(
+                    [
+                        box_c[0] - half[0],
+                        y,
+                        box_c[2],
+                        box_c[0] + half[0],
+                        y,
+                        box_c[2],
+                        max(t / 2, half[1] / n),
+                    ]
+                )
             if stem_r > 0:
                 obs_c.append([*(c - [0, 0, t]), c[0], c[1], table_z, stem_r])
         elif a.type == "cone":
@@ -191,6 +209,7 @@ def layout(artifacts, ball_radius: float, table_z: float, source: str = "scenari
     dup = sorted({x for x in labels if labels.count(x) > 1})
     if dup:
         raise ArmcalError(f"{source}: artifacts: duplicate label(s) {', '.join(dup)}")
-    obstacles = Obstacles(np.array(obs_s, float).reshape(-1, 4),
-                          np.array(obs_c, float).reshape(-1, 7), float(table_z))
+    obstacles = Obstacles(
+        np.array(obs_s, float).reshape(-1, 4), np.array(obs_c, float).reshape(-1, 7), float(table_z)
+    )
     return Layout(tuple(spheres), tuple(points), tuple(lengths), obstacles, tuple(parts))

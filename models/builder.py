@@ -51,11 +51,13 @@ class ComplianceSpec:
 def rpy_matrix(a: float, b: float, g: float) -> np.ndarray:
     """Rz(a) Ry(b) Rx(g)."""
     ca, sa, cb, sb, cg, sg = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(g), np.sin(g)
-    return np.array([
-        [ca * cb, ca * sb * sg - sa * cg, ca * sb * cg + sa * sg],
-        [sa * cb, sa * sb * sg + ca * cg, sa * sb * cg - ca * sg],
-        [-sb, cb * sg, cb * cg],
-    ])
+    return np.array(
+        [
+            [ca * cb, ca * sb * sg - sa * cg, ca * sb * cg + sa * sg],
+            [sa * cb, sa * sb * sg + ca * cg, sa * sb * cg - ca * sg],
+            [-sb, cb * sg, cb * cg],
+        ]
+    )
 
 
 def quat(r: np.ndarray) -> np.ndarray:
@@ -83,13 +85,26 @@ def _set_inertial(body, parts: list[MassProperties]) -> None:
 def _visual(body, a, b, radius, rgba, group=1):
     if np.linalg.norm(np.subtract(b, a)) < 1e-9:
         return
-    body.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, fromto=[*a, *b], size=[radius, 0, 0],
-                  rgba=rgba, contype=0, conaffinity=0, group=group)
+    body.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        fromto=[*a, *b],
+        size=[radius, 0, 0],
+        rgba=rgba,
+        contype=0,
+        conaffinity=0,
+        group=group,
+    )
 
 
-def build_arm_spec(arm: ArmData, geometry: TrueGeometry, probe: ProbeSpec,
-                   compliance: ComplianceSpec | None = None, gravity: float = 9.81,
-                   layout=None, name: str = "armcal_arm") -> mujoco.MjSpec:
+def build_arm_spec(
+    arm: ArmData,
+    geometry: TrueGeometry,
+    probe: ProbeSpec,
+    compliance: ComplianceSpec | None = None,
+    gravity: float = 9.81,
+    layout=None,
+    name: str = "armcal_arm",
+) -> mujoco.MjSpec:
     """The arm as an MjSpec: ``geometry`` (true or nominal), optional compliance and artifacts."""
     spec = mujoco.MjSpec()
     spec.modelname = name
@@ -100,8 +115,14 @@ def build_arm_spec(arm: ArmData, geometry: TrueGeometry, probe: ProbeSpec,
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
     world = spec.worldbody
-    _visual(world, [0, 0, arm.column_z[0]], [0, 0, arm.column_z[1]], arm.column_diameter / 2,
-            [0.8, 0.8, 0.82, 1.0], group=2)
+    _visual(
+        world,
+        [0, 0, arm.column_z[0]],
+        [0, 0, arm.column_z[1]],
+        arm.column_diameter / 2,
+        [0.8, 0.8, 0.82, 1.0],
+        group=2,
+    )
 
     rng = arm.joint_ranges
     comp_links = set(compliance.links) if compliance else set()
@@ -111,15 +132,27 @@ def build_arm_spec(arm: ArmData, geometry: TrueGeometry, probe: ProbeSpec,
     f0 = geometry.frame(0)
     r0 = rpy_matrix(*f0[:3])
     carriage = world.add_body(name="carriage", pos=r0 @ f0[3:], quat=quat(r0))
-    carriage.add_joint(name="d0", type=mujoco.mjtJoint.mjJNT_SLIDE,
-                       axis=geometry.column_direction, limited=True,
-                       range=(1 + geometry.scale) * rng[0] + [-0.01, 0.01], damping=[5.0])
+    carriage.add_joint(
+        name="d0",
+        type=mujoco.mjtJoint.mjJNT_SLIDE,
+        axis=geometry.column_direction,
+        limited=True,
+        range=(1 + geometry.scale) * rng[0] + [-0.01, 0.01],
+        damping=[5.0],
+    )
     hd = arm.housing_diameters
     _set_inertial(carriage, [point_mass(arm.housing_masses[0], hd[0], [0, 0, 0])])
-    carriage.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[hd[0] / 2, 0, 0],
-                      rgba=[0.7, 0.7, 0.72, 1.0], contype=0, conaffinity=0, group=1)
+    carriage.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[hd[0] / 2, 0, 0],
+        rgba=[0.7, 0.7, 0.72, 1.0],
+        contype=0,
+        conaffinity=0,
+        group=1,
+    )
 
     parent = carriage
+    prev_end, prev_quat = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
     for i in (1, 2, 3):
         link = arm.links[i - 1]
         if compliance and compliance.material:
@@ -129,10 +162,19 @@ def build_arm_spec(arm: ArmData, geometry: TrueGeometry, probe: ProbeSpec,
         end = ri @ fi[3:]  # origin of frame i in the hinge body's frame
         length = float(np.linalg.norm(end))
         u = end / length if length > 0 else np.array([1.0, 0.0, 0.0])
-        body = parent.add_body(name=f"link{i}", pos=[0, 0, 0] if i == 1 else prev_end,
-                               quat=[1, 0, 0, 0] if i == 1 else prev_quat)
-        body.add_joint(name=f"theta{i}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
-                       limited=True, range=rng[i] + [-0.01, 0.01], damping=[2.0])
+        body = parent.add_body(
+            name=f"link{i}",
+            pos=[0, 0, 0] if i == 1 else prev_end,
+            quat=[1, 0, 0, 0] if i == 1 else prev_quat,
+        )
+        body.add_joint(
+            name=f"theta{i}",
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=[0, 0, 1],
+            limited=True,
+            range=rng[i] + [-0.01, 0.01],
+            damping=[2.0],
+        )
         ro, rin = link.outer_diameter / 2, link.inner_diameter / 2
         rho, rgba = link.material.density, list(link.material.rgba)
         stations = [0.0, *(GAUSS if (i in comp_links and length > 0) else ()), 1.0]
@@ -142,8 +184,16 @@ def build_arm_spec(arm: ArmData, geometry: TrueGeometry, probe: ProbeSpec,
             if s > 0:
                 cur = cur.add_body(name=f"link{i}_c{s}", pos=(x0 * length) * u - origin)
                 origin = x0 * length * u
-                _add_compliance(cur, f"link{i}_c{s}", u, link, length, scale,
-                                first=(s == 1), compliance=compliance)
+                _add_compliance(
+                    cur,
+                    f"link{i}_c{s}",
+                    u,
+                    link,
+                    length,
+                    scale,
+                    first=(s == 1),
+                    compliance=compliance,
+                )
             a, b = x0 * length * u - origin, x1 * length * u - origin
             parts = list(housing) if s == 0 else []
             if length > 0:
@@ -157,14 +207,27 @@ def build_arm_spec(arm: ArmData, geometry: TrueGeometry, probe: ProbeSpec,
         if i == 3:
             tip = prev_end
             cur.add_site(name="probe", pos=tip, quat=prev_quat, size=[probe.ball_radius, 0, 0])
-            cur.add_geom(name="probe_ball", type=mujoco.mjtGeom.mjGEOM_SPHERE,
-                         pos=tip, size=[probe.ball_radius, 0, 0], rgba=[0.9, 0.1, 0.1, 1],
-                         contype=0, conaffinity=0, group=0)
+            cur.add_geom(
+                name="probe_ball",
+                type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                pos=tip,
+                size=[probe.ball_radius, 0, 0],
+                rgba=[0.9, 0.1, 0.1, 1],
+                contype=0,
+                conaffinity=0,
+                group=0,
+            )
             stylus_start = tip - probe.stylus_length * u
-            cur.add_geom(name="stylus", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                         fromto=[*stylus_start, *(tip - 0.5 * probe.ball_radius * u)],
-                         size=[probe.stylus_radius, 0, 0], rgba=[0.6, 0.6, 0.65, 1],
-                         contype=0, conaffinity=0, group=1)
+            cur.add_geom(
+                name="stylus",
+                type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                fromto=[*stylus_start, *(tip - 0.5 * probe.ball_radius * u)],
+                size=[probe.stylus_radius, 0, 0],
+                rgba=[0.6, 0.6, 0.65, 1],
+                contype=0,
+                conaffinity=0,
+                group=1,
+            )
     if layout is not None:
         add_artifacts(spec, layout)
     return spec
@@ -173,19 +236,25 @@ def build_arm_spec(arm: ArmData, geometry: TrueGeometry, probe: ProbeSpec,
 def _add_compliance(body, name, u, link, length, scale, first, compliance):
     e, g = link.material.youngs_modulus, link.material.shear_modulus
     k_bend = scale * 2 * e * link.second_moment / length
-    dofs = [(f"{name}_bend_a", "hinge", _normals(u)[0], k_bend),
-            (f"{name}_bend_b", "hinge", _normals(u)[1], k_bend)]
+    dofs = [
+        (f"{name}_bend_a", "hinge", _normals(u)[0], k_bend),
+        (f"{name}_bend_b", "hinge", _normals(u)[1], k_bend),
+    ]
     if first and compliance.torsion:
         dofs.append((f"{name}_twist", "hinge", u, scale * g * link.polar_moment / length))
     if first and compliance.axial:
         dofs.append((f"{name}_axial", "slide", u, scale * e * link.area / length))
     for jn, kind, axis, k in dofs:
         arm_ = k * (10 * TIMESTEP) ** 2  # armature: keeps stepping stable, no static effect
-        body.add_joint(name=jn, type=(mujoco.mjtJoint.mjJNT_HINGE if kind == "hinge"
-                                      else mujoco.mjtJoint.mjJNT_SLIDE),
-                       axis=axis, stiffness=[k, 0.0, 0.0], armature=arm_,
-                       damping=[2 * np.sqrt(k * arm_)],
-                       group=3)
+        body.add_joint(
+            name=jn,
+            type=(mujoco.mjtJoint.mjJNT_HINGE if kind == "hinge" else mujoco.mjtJoint.mjJNT_SLIDE),
+            axis=axis,
+            stiffness=[k, 0.0, 0.0],
+            armature=arm_,
+            damping=[2 * np.sqrt(k * arm_)],
+            group=3,
+        )
 
 
 def add_artifacts(spec: mujoco.MjSpec, layout) -> None:
@@ -193,17 +262,43 @@ def add_artifacts(spec: mujoco.MjSpec, layout) -> None:
     world = spec.worldbody
     for name, kind, *p in layout.parts:
         if kind == "sphere":
-            world.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=p[0],
-                           size=[p[1], 0, 0], rgba=[0.85, 0.85, 0.3, 1], contype=0,
-                           conaffinity=0)
+            world.add_geom(
+                name=name,
+                type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                pos=p[0],
+                size=[p[1], 0, 0],
+                rgba=[0.85, 0.85, 0.3, 1],
+                contype=0,
+                conaffinity=0,
+            )
         elif kind == "rod":
-            world.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_CYLINDER, fromto=[*p[0], *p[1]],
-                           size=[p[2], 0, 0], rgba=[0.4, 0.4, 0.4, 1], contype=0, conaffinity=0)
+            world.add_geom(
+                name=name,
+                type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                fromto=[*p[0], *p[1]],
+                size=[p[2], 0, 0],
+                rgba=[0.4, 0.4, 0.4, 1],
+                contype=0,
+                conaffinity=0,
+            )
         elif kind == "box":
-            world.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=p[0], size=p[1],
-                           rgba=[0.3, 0.3, 0.35, 1], contype=0, conaffinity=0)
+            world.add_geom(
+                name=name,
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                pos=p[0],
+                size=p[1],
+                rgba=[0.3, 0.3, 0.35, 1],
+                contype=0,
+                conaffinity=0,
+            )
         elif kind == "cone":
             c, axis, _, ball_r, size = p
-            world.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-                           fromto=[*(c - 0.6 * ball_r * axis), *(c - (0.6 * ball_r + size) * axis)],
-                           size=[size, 0, 0], rgba=[0.3, 0.3, 0.35, 1], contype=0, conaffinity=0)
+            world.add_geom(
+                name=name,
+                type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                fromto=[*(c - 0.6 * ball_r * axis), *(c - (0.6 * ball_r + size) * axis)],
+                size=[size, 0, 0],
+                rgba=[0.3, 0.3, 0.35, 1],
+                contype=0,
+                conaffinity=0,
+            )

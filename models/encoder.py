@@ -105,13 +105,18 @@ class EncoderSet:
     def describe(self) -> dict:
         """JSON-ready description in file units (arcsec, um)."""
         return {
-            "column": {"resolution_um": self.column.resolution * 1e6,
-                       "noise_um": self.column.noise * 1e6},
+            "column": {
+                "resolution_um": self.column.resolution * 1e6,
+                "noise_um": self.column.noise * 1e6,
+            },
             "angles": [
-                {"counts_per_rev": e.counts_per_rev, "noise_arcsec": e.noise / ARCSEC,
-                 "harmonics": list(e.harmonics),
-                 "amplitudes_arcsec": [a / ARCSEC for a in e.amplitudes],
-                 "phases_rad": list(e.phases)}
+                {
+                    "counts_per_rev": e.counts_per_rev,
+                    "noise_arcsec": e.noise / ARCSEC,
+                    "harmonics": list(e.harmonics),
+                    "amplitudes_arcsec": [a / ARCSEC for a in e.amplitudes],
+                    "phases_rad": list(e.phases),
+                }
                 for e in self.angles
             ],
         }
@@ -131,7 +136,14 @@ def draw_encoders(cfg, rng: np.random.Generator) -> EncoderSet:
                 ks.append(int(k))
                 amps.append(float(cfg.graduation_arcsec * ARCSEC * rng.standard_normal()))
                 phs.append(float(rng.uniform(0, 2 * np.pi)))
-        angles.append(AngleEncoder(cfg.counts_per_rev, cfg.read_noise_arcsec * ARCSEC,
-                                   tuple(ks), tuple(amps), tuple(phs)))
+        angles.append(
+            AngleEncoder(
+                cfg.counts_per_rev,
+                cfg.read_noise_arcsec * ARCSEC,
+                tuple(ks),
+                tuple(amps),
+                tuple(phs),
+            )
+        )
     column = LinearScale(cfg.column_resolution_um * 1e-6, cfg.column_noise_um * 1e-6)
     return EncoderSet(column, tuple(angles))

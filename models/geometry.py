@@ -57,7 +57,7 @@ class TrueGeometry:
 
     def frame(self, i: int) -> np.ndarray:
         """(6,) alpha, beta, gamma, dx, dy, dz of joint frame i."""
-        return self.rpy[6 * i: 6 * i + 6]
+        return self.rpy[6 * i : 6 * i + 6]
 
     @property
     def column_direction(self) -> np.ndarray:
@@ -73,6 +73,7 @@ def draw_geometry(nominal_rpy: np.ndarray, errors, rng: np.random.Generator) -> 
     delta = np.zeros(24)
     tilt_x = tilt_y = scale = 0.0
     if errors.mode == "random":
+
         def draw(size, n):
             if errors.distribution == "normal":
                 return size * rng.standard_normal(n)
@@ -90,9 +91,14 @@ def draw_geometry(nominal_rpy: np.ndarray, errors, rng: np.random.Generator) -> 
         scale = float(errors.column_scale_ppm * 1e-6 * t[2])
     elif errors.mode == "explicit":
         for i, fe in enumerate(errors.frames):
-            delta[6 * i: 6 * i + 6] = [np.radians(fe.alpha_deg), np.radians(fe.beta_deg),
-                                       np.radians(fe.gamma_deg), fe.dx_mm * 1e-3,
-                                       fe.dy_mm * 1e-3, fe.dz_mm * 1e-3]
+            delta[6 * i : 6 * i + 6] = [
+                np.radians(fe.alpha_deg),
+                np.radians(fe.beta_deg),
+                np.radians(fe.gamma_deg),
+                fe.dx_mm * 1e-3,
+                fe.dy_mm * 1e-3,
+                fe.dz_mm * 1e-3,
+            ]
         delta[RPY.index("dz_0")] += errors.column_zero_mm_value * 1e-3
         for i in (1, 2, 3):
             delta[RPY.index(f"alpha_{i}")] += np.radians(errors.zeros_deg[i - 1])

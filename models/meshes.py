@@ -72,8 +72,9 @@ def tube_mass(outer_radius, inner_radius, start, end, density) -> MassProperties
 
 def point_mass(mass: float, diameter: float, at) -> MassProperties:
     """A solid sphere of ``mass`` and ``diameter`` centred at ``at``."""
-    return MassProperties(float(mass), np.asarray(at, float),
-                          0.4 * mass * (diameter / 2) ** 2 * np.eye(3))
+    return MassProperties(
+        float(mass), np.asarray(at, float), 0.4 * mass * (diameter / 2) ** 2 * np.eye(3)
+    )
 
 
 # --------------------------------------------------------------------------- artifacts
@@ -99,8 +100,9 @@ def cone_seat_mesh(point, axis, half_angle, ball_radius, size) -> trimesh.Trimes
     axis = np.asarray(axis, float) / np.linalg.norm(axis)
     depth = ball_radius / np.sin(half_angle)  # apex below the ball centre
     apex = np.asarray(point, float) - depth * axis
-    cone = trimesh.creation.cone(radius=2 * depth * np.tan(half_angle), height=2 * depth,
-                                 sections=48)
+    cone = trimesh.creation.cone(
+        radius=2 * depth * np.tan(half_angle), height=2 * depth, sections=48
+    )
     r = rotation_z_to(-axis)
     t = np.eye(4)
     t[:3, :3] = r

@@ -31,8 +31,10 @@ SCENARIO_DIR = Path(__file__).resolve().parent
 
 def _f(default, lo=None, hi=None, choices=None, length=None, doc=""):
     """A validated field: numeric range [lo, hi], allowed choices, tuple length."""
-    return field(default=default,
-                 metadata={"lo": lo, "hi": hi, "choices": choices, "length": length, "doc": doc})
+    return field(
+        default=default,
+        metadata={"lo": lo, "hi": hi, "choices": choices, "length": length, "doc": doc},
+    )
 
 
 # ------------------------------------------------------------------------------ sections
@@ -113,8 +115,9 @@ class ProbeConfig:
     stylus_length_mm: float = _f(30.0, 1.0, 200.0)
     stylus_diameter_mm: float = _f(2.5, 0.1, 20.0)
     force_n: float = _f(0.0, 0.0, 50.0, doc="probing force along the surface normal")
-    max_shank_angle_deg: float = _f(70.0, 1.0, 89.0,
-                                    doc="largest angle between stylus (outward) and normal")
+    max_shank_angle_deg: float = _f(
+        70.0, 1.0, 89.0, doc="largest angle between stylus (outward) and normal"
+    )
 
 
 @dataclass(frozen=True)
@@ -201,15 +204,14 @@ class Scenario:
 # ------------------------------------------------------------------------------ parsing
 def _to_plain(obj):
     if is_dataclass(obj):
-        return {f.name: _to_plain(getattr(obj, f.name)) for f in fields(obj)
-                if f.name != "source"}
+        return {f.name: _to_plain(getattr(obj, f.name)) for f in fields(obj) if f.name != "source"}
     if isinstance(obj, tuple | list):
         return [_to_plain(v) for v in obj]
     return obj
 
 
 def merge(base: dict, overrides: dict) -> dict:
-    """Deep-merge ``overrides`` into a copy of ``base``; keys may be dotted (``errors.angle_deg``)."""
+    """Deep-merge ``overrides`` into a copy of ``base``; keys may be dotted (``errors.x``)."""
     out = copy.deepcopy(base)
     for key, value in overrides.items():
         parts = key.split(".")
@@ -286,11 +288,11 @@ def _build(cls, d, where: str, source: str):
                     want = str(n[0]) if n[0] == n[1] else f"{n[0]}..{n[1]}"
                     raise ArmcalError(f"{key}: expected {want} entries, got {len(v)}")
             if is_dataclass(elem):
-                kwargs[name] = tuple(_build(elem, x, f"{key}[{i}]", source)
-                                     for i, x in enumerate(v))
+                kwargs[name] = tuple(
+                    _build(elem, x, f"{key}[{i}]", source) for i, x in enumerate(v)
+                )
             else:
-                kwargs[name] = tuple(_scalar(elem, x, meta, f"{key}[{i}]")
-                                     for i, x in enumerate(v))
+                kwargs[name] = tuple(_scalar(elem, x, meta, f"{key}[{i}]") for i, x in enumerate(v))
             continue
         kwargs[name] = _scalar(tp, v, meta, key)
     return cls(**kwargs)
@@ -326,8 +328,9 @@ def _build_top(d: dict, source: str) -> Scenario:
         elif name == "artifacts":
             if not isinstance(v, list) or not (1 <= len(v) <= 64):
                 raise ArmcalError(f"{where}: expected 1..64 [[artifacts]] tables")
-            kwargs[name] = tuple(_build(ArtifactConfig, x, f"{where}[{i}]", source)
-                                 for i, x in enumerate(v))
+            kwargs[name] = tuple(
+                _build(ArtifactConfig, x, f"{where}[{i}]", source) for i, x in enumerate(v)
+            )
         else:
             kwargs[name] = _scalar(tp, v, meta, where)
     return Scenario(**kwargs, source=source)

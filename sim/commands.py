@@ -13,8 +13,13 @@ from .dataset import read_dataset, write_dataset
 from .probing import simulate_scenario
 
 
-def simulate(scenario_path: str, out_path: str, seed: int | None = None,
-             workers: int | None = None, progress: bool = True) -> dict:
+def simulate(
+    scenario_path: str,
+    out_path: str,
+    seed: int | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+) -> dict:
     """Simulate ``scenario_path`` into the MCAP dataset ``out_path``; returns a summary."""
     t0 = time.perf_counter()
     sc = load_scenario(scenario_path)

@@ -32,19 +32,34 @@ TOPIC_PROBE = "/probe"
 SECOND = 1_000_000_000
 
 _VEC3 = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3}
-_JOINTS = {"type": "object", "additionalProperties": False, "required": list(JOINT_COLUMNS),
-           "properties": {c: {"type": "number"} for c in JOINT_COLUMNS}}
+_JOINTS = {
+    "type": "object",
+    "additionalProperties": False,
+    "required": list(JOINT_COLUMNS),
+    "properties": {c: {"type": "number"} for c in JOINT_COLUMNS},
+}
 PROBE_SCHEMA = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "title": "armcal.ProbeTouch",
     "description": "One simulated touch of a 1P3R arm. measured: encoder readings; true_joints:"
-                   " ideal readings; tip_mm: true probe-ball centre; deflection_um: tip minus"
-                   " the rigid arm's probe centre at the same joints; force_n: reaction on the"
-                   " probe; normal: outward surface normal.",
+    " ideal readings; tip_mm: true probe-ball centre; deflection_um: tip minus"
+    " the rigid arm's probe centre at the same joints; force_n: reaction on the"
+    " probe; normal: outward surface normal.",
     "type": "object",
     "additionalProperties": False,
-    "required": ["index", "artifact", "kind", "measured", "true_joints", "column_travel_mm",
-                 "tip_mm", "deflection_um", "force_n", "normal", "iterations"],
+    "required": [
+        "index",
+        "artifact",
+        "kind",
+        "measured",
+        "true_joints",
+        "column_travel_mm",
+        "tip_mm",
+        "deflection_um",
+        "force_n",
+        "normal",
+        "iterations",
+    ],
     "properties": {
         "index": {"type": "integer", "minimum": 0},
         "artifact": {"type": "string", "minLength": 1},
@@ -68,8 +83,14 @@ def _versions() -> dict:
             return importlib_metadata.version(name)
         except importlib_metadata.PackageNotFoundError:
             return "unknown"
-    return {"armcal": v("armcal"), "mujoco": v("mujoco"), "numpy": v("numpy"),
-            "mcap": v("mcap"), "python": platform.python_version()}
+
+    return {
+        "armcal": v("armcal"),
+        "mujoco": v("mujoco"),
+        "numpy": v("numpy"),
+        "mcap": v("mcap"),
+        "python": platform.python_version(),
+    }
 
 
 def _joints(q) -> dict:
@@ -101,22 +122,25 @@ def dataset_bytes(result, foxglove: bool = True) -> bytes:
     w = Writer(buf, compression=CompressionType.ZSTD)
     w.start(profile="armcal", library="armcal-sim")
     sc = world.scenario
-    w.add_metadata("armcal", {
-        "format_version": FORMAT_VERSION,
-        "scenario": json.dumps(sc.to_dict(), sort_keys=True),
-        "scenario_name": sc.name,
-        "scenario_sha256": sc.content_hash(),
-        "seed": str(world.seed),
-        "n_touches": str(len(result.touches)),
-        "versions": json.dumps(_versions(), sort_keys=True),
-    })
+    w.add_metadata(
+        "armcal",
+        {
+            "format_version": FORMAT_VERSION,
+            "scenario": json.dumps(sc.to_dict(), sort_keys=True),
+            "scenario_name": sc.name,
+            "scenario_sha256": sc.content_hash(),
+            "seed": str(world.seed),
+            "n_touches": str(len(result.touches)),
+            "versions": json.dumps(_versions(), sort_keys=True),
+        },
+    )
     w.add_metadata("armcal.truth", {"json": json.dumps(truth_dict(world), allow_nan=False)})
-    schema = w.register_schema("armcal.ProbeTouch", "jsonschema",
-                               json.dumps(PROBE_SCHEMA).encode())
+    schema = w.register_schema("armcal.ProbeTouch", "jsonschema", json.dumps(PROBE_SCHEMA).encode())
     ch = w.register_channel(TOPIC_PROBE, "json", schema)
     fox = None
     if foxglove:
         from .foxglove import FoxgloveChannels
+
         fox = FoxgloveChannels(w, world)
         fox.artifacts(0)
     for i, rec in enumerate(result.touches):
@@ -169,6 +193,7 @@ class Dataset:
 
     def scenario_config(self):
         from scenarios.config import scenario_from_dict
+
         return scenario_from_dict(self.scenario, f"{self.path}: metadata armcal.scenario")
 
 
@@ -196,8 +221,9 @@ def read_dataset(path) -> Dataset:
     except ArmcalError:
         raise
     except Exception as e:  # mcap raises many types on damaged input
-        raise _bad(path, f"not a readable MCAP dataset (corrupted or truncated: "
-                         f"{type(e).__name__}: {e})") from None
+        raise _bad(
+            path, f"not a readable MCAP dataset (corrupted or truncated: {type(e).__name__}: {e})"
+        ) from None
     if header.profile != "armcal" or "armcal" not in meta or "armcal.truth" not in meta:
         raise _bad(path, "not an armcal dataset (missing profile or armcal metadata)")
     m = meta["armcal"]
@@ -215,11 +241,20 @@ def read_dataset(path) -> Dataset:
     for i, (_, raw) in enumerate(msgs):
         try:
             d = json.loads(raw)
-            rows.append((d["artifact"], d["kind"],
-                         [d["measured"][c] for c in JOINT_COLUMNS],
-                         [d["true_joints"][c] for c in JOINT_COLUMNS], d["column_travel_mm"],
-                         d["tip_mm"], d["deflection_um"], d["force_n"], d["normal"],
-                         d["iterations"]))
+            rows.append(
+                (
+                    d["artifact"],
+                    d["kind"],
+                    [d["measured"][c] for c in JOINT_COLUMNS],
+                    [d["true_joints"][c] for c in JOINT_COLUMNS],
+                    d["column_travel_mm"],
+                    d["tip_mm"],
+                    d["deflection_um"],
+                    d["force_n"],
+                    d["normal"],
+                    d["iterations"],
+                )
+            )
         except (ValueError, KeyError, TypeError) as e:
             raise _bad(path, f"{TOPIC_PROBE} message {i}: bad or missing field ({e})") from None
     if not rows:
@@ -232,10 +267,24 @@ def read_dataset(path) -> Dataset:
     if any(not np.all(np.isfinite(a)) for a in arr):
         raise _bad(path, f"{TOPIC_PROBE}: non-finite value")
     meas, true, travel, tips, defl, force, normal, iters = arr
-    return Dataset(path, scenario, seed, versions, truth,
-                   np.array(cols[0], dtype=object), np.array(cols[1], dtype=object),
-                   meas / _J_FILE, true / _J_FILE, travel * 1e-3, tips * 1e-3, defl * 1e-6,
-                   force, normal, iters.astype(int), channels)
+    return Dataset(
+        path,
+        scenario,
+        seed,
+        versions,
+        truth,
+        np.array(cols[0], dtype=object),
+        np.array(cols[1], dtype=object),
+        meas / _J_FILE,
+        true / _J_FILE,
+        travel * 1e-3,
+        tips * 1e-3,
+        defl * 1e-6,
+        force,
+        normal,
+        iters.astype(int),
+        channels,
+    )
 
 
 def read_probes(path) -> ProbeData:

@@ -34,8 +34,10 @@ def _ts(ns: int) -> Timestamp:
 
 def _pose(pos, quat_wxyz=(1.0, 0.0, 0.0, 0.0)) -> Pose:
     w, x, y, z = (float(v) for v in quat_wxyz)
-    return Pose(position=Vector3(x=float(pos[0]), y=float(pos[1]), z=float(pos[2])),
-                orientation=Quaternion(x=x, y=y, z=z, w=w))
+    return Pose(
+        position=Vector3(x=float(pos[0]), y=float(pos[1]), z=float(pos[2])),
+        orientation=Quaternion(x=x, y=y, z=z, w=w),
+    )
 
 
 def _color(r, g, b, a=1.0) -> Color:
@@ -48,9 +50,12 @@ class FoxgloveChannels:
         self.world = world
         self.m = world.spec().compile()
         self.d = mujoco.MjData(self.m)
-        self.tf = writer.register_channel(TOPIC_TF, "protobuf", register_schema(writer, FrameTransforms))
-        self.scene = writer.register_channel(TOPIC_SCENE, "protobuf",
-                                             register_schema(writer, SceneUpdate))
+        self.tf = writer.register_channel(
+            TOPIC_TF, "protobuf", register_schema(writer, FrameTransforms)
+        )
+        self.scene = writer.register_channel(
+            TOPIC_SCENE, "protobuf", register_schema(writer, SceneUpdate)
+        )
         self.seq = 0
 
     def _write(self, channel, msg, t):
@@ -63,8 +68,13 @@ class FoxgloveChannels:
             e = SceneEntity(timestamp=_ts(t), frame_id="world", id=f"artifact/{name}")
             if kind == "sphere":
                 c, r = p
-                e.spheres.append(SpherePrimitive(pose=_pose(c), size=Vector3(x=2 * r, y=2 * r, z=2 * r),
-                                                 color=_color(0.85, 0.85, 0.3)))
+                e.spheres.append(
+                    SpherePrimitive(
+                        pose=_pose(c),
+                        size=Vector3(x=2 * r, y=2 * r, z=2 * r),
+                        color=_color(0.85, 0.85, 0.3),
+                    )
+                )
             elif kind in ("rod", "cone"):
                 if kind == "rod":
                     a, b, r = p
@@ -76,9 +86,15 @@ class FoxgloveChannels:
                 q = np.zeros(4)
                 mujoco.mju_mat2Quat(q, rot.ravel())
                 h = float(np.linalg.norm(b - a))
-                e.cylinders.append(CylinderPrimitive(
-                    pose=_pose((a + b) / 2, q), size=Vector3(x=2 * r, y=2 * r, z=h),
-                    bottom_scale=1.0, top_scale=1.0, color=_color(0.4, 0.4, 0.45)))
+                e.cylinders.append(
+                    CylinderPrimitive(
+                        pose=_pose((a + b) / 2, q),
+                        size=Vector3(x=2 * r, y=2 * r, z=h),
+                        bottom_scale=1.0,
+                        top_scale=1.0,
+                        color=_color(0.4, 0.4, 0.45),
+                    )
+                )
             else:
                 continue
             ents.append(e)
@@ -87,28 +103,45 @@ class FoxgloveChannels:
     def touch(self, t: int, rec) -> None:
         m, d = self.m, self.d
         d.qpos[:] = 0
-        for n, v in zip(("d0", "theta1", "theta2", "theta3"),
-                        (rec.travel, *rec.joints_true[1:]), strict=True):
+        for n, v in zip(
+            ("d0", "theta1", "theta2", "theta3"), (rec.travel, *rec.joints_true[1:]), strict=True
+        ):
             d.qpos[m.joint(n).qposadr[0]] = v
         comp = [j for j in range(m.njnt) if m.jnt_stiffness[j] > 0]
         for j, v in zip(comp, rec.compliance, strict=True):
             d.qpos[m.jnt_qposadr[j]] = v
         mujoco.mj_kinematics(m, d)
-        tfs = [FrameTransform(timestamp=_ts(t), parent_frame_id="world",
-                              child_frame_id=m.body(b).name,
-                              translation=Vector3(x=float(d.xpos[b][0]), y=float(d.xpos[b][1]),
-                                                  z=float(d.xpos[b][2])),
-                              rotation=_pose((0, 0, 0), d.xquat[b]).orientation)
-               for b in range(1, m.nbody)]
+        tfs = [
+            FrameTransform(
+                timestamp=_ts(t),
+                parent_frame_id="world",
+                child_frame_id=m.body(b).name,
+                translation=Vector3(
+                    x=float(d.xpos[b][0]), y=float(d.xpos[b][1]), z=float(d.xpos[b][2])
+                ),
+                rotation=_pose((0, 0, 0), d.xquat[b]).orientation,
+            )
+            for b in range(1, m.nbody)
+        ]
         self._write(self.tf, FrameTransforms(transforms=tfs), t)
         chain = [d.xpos[m.body(n).id] for n in ("carriage", "link2", "link3")]
         pts = [*chain, d.site_xpos[m.site("probe").id]]
         arm = SceneEntity(timestamp=_ts(t), frame_id="world", id="arm")
-        arm.lines.append(LinePrimitive(type=LinePrimitive.Type.LINE_STRIP, thickness=0.02,
-                                       points=[Point3(x=float(p[0]), y=float(p[1]), z=float(p[2]))
-                                               for p in pts], color=_color(0.2, 0.4, 0.9)))
+        arm.lines.append(
+            LinePrimitive(
+                type=LinePrimitive.Type.LINE_STRIP,
+                thickness=0.02,
+                points=[Point3(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in pts],
+                color=_color(0.2, 0.4, 0.9),
+            )
+        )
         r = self.world.probe.ball_radius
         dot = SceneEntity(timestamp=_ts(t), frame_id="world", id=f"touch/{rec.index}")
-        dot.spheres.append(SpherePrimitive(pose=_pose(rec.tip), size=Vector3(x=2 * r, y=2 * r, z=2 * r),
-                                           color=_color(0.9, 0.1, 0.1)))
+        dot.spheres.append(
+            SpherePrimitive(
+                pose=_pose(rec.tip),
+                size=Vector3(x=2 * r, y=2 * r, z=2 * r),
+                color=_color(0.9, 0.1, 0.1),
+            )
+        )
         self._write(self.scene, SceneUpdate(entities=[arm, dot]), t)

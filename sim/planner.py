@@ -39,8 +39,16 @@ class NominalArm:
         expected[[9, 17, 14, 20, 23]] = [x[9], x[17], np.pi / 2, -np.pi / 2, x[23]]
         if np.max(np.abs(x - expected)) > 1e-9:
             raise ArmcalError("planner: the nominal arm must have the paper's Table 1 structure")
-        return NominalArm(x[9], x[17], x[23], np.asarray(ranges, float), tuple(radii),
-                          probe.stylus_length, probe.stylus_radius, probe.ball_radius)
+        return NominalArm(
+            x[9],
+            x[17],
+            x[23],
+            np.asarray(ranges, float),
+            tuple(radii),
+            probe.stylus_length,
+            probe.stylus_radius,
+            probe.ball_radius,
+        )
 
     def ik(self, target, d0):
         """Closed-form IK: joints (K, 4, 4) for column heights d0 (K,) and the 4 branches
@@ -84,9 +92,12 @@ class NominalArm:
         j3 = j2 - self.offset * en
         u = -np.sin(t3)[..., None] * ep + np.cos(t3)[..., None] * ez
         tip = j3 + self.l3 * u
-        segs = [(j1, j2, self.radii[0], 12), (j2, j3, self.radii[1], 2),
-                (j3, tip - self.stylus_length * u, self.radii[2], 10),
-                (tip - self.stylus_length * u, tip - self.ball_radius * u, self.stylus_radius, 6)]
+        segs = [
+            (j1, j2, self.radii[0], 12),
+            (j2, j3, self.radii[1], 2),
+            (j3, tip - self.stylus_length * u, self.radii[2], 10),
+            (tip - self.stylus_length * u, tip - self.ball_radius * u, self.stylus_radius, 6),
+        ]
         pts, rad, kind = [], [], []
         for k, (a, b, r, n) in enumerate(segs):
             t = np.linspace(0, 1, n)
@@ -100,9 +111,22 @@ def _wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
-def candidates(arm: NominalArm, target, normal, obstacles, rng, *, n_heights: int,
-               max_shank: float, clearance: float, stylus_clearance: float,
-               column_margin: float, joint_margin: float, shank_axis=None, dense: bool = False):
+def candidates(
+    arm: NominalArm,
+    target,
+    normal,
+    obstacles,
+    rng,
+    *,
+    n_heights: int,
+    max_shank: float,
+    clearance: float,
+    stylus_clearance: float,
+    column_margin: float,
+    joint_margin: float,
+    shank_axis=None,
+    dense: bool = False,
+):
     """Feasible nominal configurations (K, 4) for a probe-centre ``target`` with outward
     ``normal``; random column heights from ``rng`` (``dense``: a fine regular grid instead)."""
     lo, hi = arm.ranges[0] + [column_margin, -column_margin]

@@ -13,13 +13,15 @@ ISO25 = ((0.0, 1, 0.0), (22.5, 4, 0.0), (45.0, 4, 45.0), (67.5, 8, 0.0), (90.0, 
 
 
 def _from_polar(polar, azimuth, pole):
-    local = np.stack([np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth),
-                      np.cos(polar)], axis=-1)
+    local = np.stack(
+        [np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth), np.cos(polar)], axis=-1
+    )
     return local @ rotation_z_to(pole).T
 
 
-def cap_normals(plan: str, n_points: int, pole, cap: float,
-                rng: np.random.Generator | None = None) -> np.ndarray:
+def cap_normals(
+    plan: str, n_points: int, pole, cap: float, rng: np.random.Generator | None = None
+) -> np.ndarray:
     """(N, 3) outward unit normals of a touch plan on the cap of half-angle ``cap`` [rad].
 
     paper40: 40 points spread evenly (equal-area spiral) over the cap; iso25: the ISO 25-point

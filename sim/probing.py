@@ -43,7 +43,9 @@ def touch_tasks(world: World) -> list[TouchTask]:
     groups = [(s.label, s) for s in lay.spheres] + [(p.label, p) for p in lay.points]
     for p_idx, (label, t) in enumerate(groups):
         if hasattr(t, "radius"):
-            normals = plans.cap_normals(t.plan, t.n_points, t.pole, t.cap, stream(world.seed, 3, p_idx))
+            normals = plans.cap_normals(
+                t.plan, t.n_points, t.pole, t.cap, stream(world.seed, 3, p_idx)
+            )
             targets = t.center + (t.radius + rb) * normals
             kind, shank = "sphere", max_shank
         else:
@@ -51,8 +53,9 @@ def touch_tasks(world: World) -> list[TouchTask]:
             targets = np.tile(t.point, (t.n_points, 1))
             kind, shank = "point", min(max_shank, np.pi / 2 - t.half_angle)
         for j in range(len(normals)):
-            tasks.append(TouchTask(len(tasks), p_idx, j, label, kind, targets[j], normals[j],
-                                   shank))
+            tasks.append(
+                TouchTask(len(tasks), p_idx, j, label, kind, targets[j], normals[j], shank)
+            )
     return tasks
 
 
@@ -88,23 +91,44 @@ class Prober:
     def run(self, task: TouchTask) -> TouchRecord:
         w, pl = self.world, self.world.scenario.planner
         rng = stream(w.seed, 2, task.placement, task.touch)
-        cands = candidates(self.nominal, task.target, task.normal, w.layout.obstacles, rng,
-                           n_heights=pl.candidates, max_shank=task.max_shank,
-                           clearance=pl.clearance_mm * 1e-3, stylus_clearance=0.2e-3,
-                           column_margin=pl.column_margin_mm * 1e-3,
-                           joint_margin=np.radians(pl.joint_margin_deg))
+        cands = candidates(
+            self.nominal,
+            task.target,
+            task.normal,
+            w.layout.obstacles,
+            rng,
+            n_heights=pl.candidates,
+            max_shank=task.max_shank,
+            clearance=pl.clearance_mm * 1e-3,
+            stylus_clearance=0.2e-3,
+            column_margin=pl.column_margin_mm * 1e-3,
+            joint_margin=np.radians(pl.joint_margin_deg),
+        )
         if not len(cands):  # marginal target: search the column height densely
-            cands = candidates(self.nominal, task.target, task.normal, w.layout.obstacles, rng,
-                               n_heights=pl.candidates, max_shank=task.max_shank,
-                               clearance=pl.clearance_mm * 1e-3, stylus_clearance=0.2e-3,
-                               column_margin=pl.column_margin_mm * 1e-3,
-                               joint_margin=np.radians(pl.joint_margin_deg), dense=True)
-        where = (f"{w.scenario.source}: placement {task.label!r} touch {task.touch} "
-                 f"(normal {np.round(task.normal, 3).tolist()})")
+            cands = candidates(
+                self.nominal,
+                task.target,
+                task.normal,
+                w.layout.obstacles,
+                rng,
+                n_heights=pl.candidates,
+                max_shank=task.max_shank,
+                clearance=pl.clearance_mm * 1e-3,
+                stylus_clearance=0.2e-3,
+                column_margin=pl.column_margin_mm * 1e-3,
+                joint_margin=np.radians(pl.joint_margin_deg),
+                dense=True,
+            )
+        where = (
+            f"{w.scenario.source}: placement {task.label!r} touch {task.touch} "
+            f"(normal {np.round(task.normal, 3).tolist()})"
+        )
         if not len(cands):
-            raise ArmcalError(f"{where}: unreachable: no collision-free configuration with the "
-                              f"stylus within {np.degrees(task.max_shank):.0f} deg of the "
-                              "normal; move the artifact or shrink its cap")
+            raise ArmcalError(
+                f"{where}: unreachable: no collision-free configuration with the "
+                f"stylus within {np.degrees(task.max_shank):.0f} deg of the "
+                "normal; move the artifact or shrink its cap"
+            )
         force = w.force * task.normal
         order = rng.permutation(len(cands))
         for k in order[:4]:
@@ -121,9 +145,20 @@ class Prober:
         joints_true[0] = eq.joints[0] / self.scale
         measured = w.encoders.read(joints_true, rng)
         rigid = self.solver.rigid_tip(eq.joints)
-        return TouchRecord(task.index, task.label, task.kind, measured, joints_true,
-                           float(eq.joints[0]), eq.tip, eq.tip - rigid, force, task.normal,
-                           eq.iterations, eq.compliance.copy())
+        return TouchRecord(
+            task.index,
+            task.label,
+            task.kind,
+            measured,
+            joints_true,
+            float(eq.joints[0]),
+            eq.tip,
+            eq.tip - rigid,
+            force,
+            task.normal,
+            eq.iterations,
+            eq.compliance.copy(),
+        )
 
 
 # ------------------------------------------------------------------------------ parallel
@@ -134,6 +169,7 @@ def _init_worker(scenario_dict, source, seed):
     for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[v] = "1"
     from scenarios.config import scenario_from_dict
+
     global _PROBER
     _PROBER = Prober(build_world(scenario_from_dict(scenario_dict, source), seed))
 
@@ -182,15 +218,18 @@ class SimResult:
 
     def probes(self):
         from calib.io import ProbeData
+
         return ProbeData(self.labels, self.measured, f"<simulated {self.world.scenario.name}>")
 
     def truth(self) -> dict:
         from .truth import truth_dict
+
         return truth_dict(self.world)
 
 
-def simulate_scenario(scenario: Scenario, seed: int | None = None, workers: int | None = None,
-                      progress: bool = False) -> SimResult:
+def simulate_scenario(
+    scenario: Scenario, seed: int | None = None, workers: int | None = None, progress: bool = False
+) -> SimResult:
     """Simulate every touch of ``scenario``. Results are identical for any ``workers``."""
     t0 = time.perf_counter()
     world = build_world(scenario, seed)
@@ -200,8 +239,14 @@ def simulate_scenario(scenario: Scenario, seed: int | None = None, workers: int 
     bar = None
     if progress:
         from tqdm import tqdm
-        bar = tqdm(total=len(tasks), file=sys.stderr, desc=f"simulate {scenario.name}",
-                   unit="touch", leave=False)
+
+        bar = tqdm(
+            total=len(tasks),
+            file=sys.stderr,
+            desc=f"simulate {scenario.name}",
+            unit="touch",
+            leave=False,
+        )
     records: list[TouchRecord] = []
     if workers == 1:
         prober = Prober(world)
@@ -211,10 +256,11 @@ def simulate_scenario(scenario: Scenario, seed: int | None = None, workers: int 
                 bar.update()
     else:
         size = max(1, min(32, len(tasks) // (4 * workers)))
-        chunks = [tasks[i:i + size] for i in range(0, len(tasks), size)]
+        chunks = [tasks[i : i + size] for i in range(0, len(tasks), size)]
         ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        with ctx.Pool(workers, _init_worker,
-                      (scenario.to_dict(), scenario.source, world.seed)) as pool:
+        with ctx.Pool(
+            workers, _init_worker, (scenario.to_dict(), scenario.source, world.seed)
+        ) as pool:
             for status, out in pool.imap(_run_chunk, chunks):
                 if status == "error":
                     raise ArmcalError(out)

@@ -108,7 +108,7 @@ class ArmSolver:
         q = np.array(joints0, float)
         qc = np.zeros(self.n_compliance)
         lo, hi = self.m.jnt_range[[self.m.joint(n).id for n in JOINTS]].T
-        for it in range(1, max_iter + 1):
+        for it in range(1, max_iter + 1):  # noqa: B007 (it is reported)
             self._pose(q, qc)
             f = self._forces(force)
             p = self.d.site_xpos[self.site]

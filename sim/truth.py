@@ -16,8 +16,9 @@ def artifacts_input(world: World) -> dict:
     rb = world.probe.ball_radius
     return {
         "spheres": {s.label: {"radius_mm": (s.radius + rb) * 1e3} for s in world.layout.spheres},
-        "lengths": [{"a": a, "b": b, "length_mm": length * 1e3}
-                    for a, b, length in world.layout.lengths],
+        "lengths": [
+            {"a": a, "b": b, "length_mm": length * 1e3} for a, b, length in world.layout.lengths
+        ],
         "points": [p.label for p in world.layout.points],
     }
 
@@ -33,18 +34,24 @@ def physical(world: World) -> dict:
         "encoders": world.encoders.describe(),
     }
     c = world.compliance
-    comp = {"enabled": c is not None, "gravity_m_s2": world.gravity,
-            "probing_force_n": world.force}
+    comp = {"enabled": c is not None, "gravity_m_s2": world.gravity, "probing_force_n": world.force}
     if c is not None:
         m = world.spec().compile()
-        comp.update({
-            "model": "Gauss-pair bending hinges per link, k = 2EI/L at x = L/2 (1 -/+ 1/sqrt 3)",
-            "links": list(c.links), "torsion": c.torsion, "axial": c.axial,
-            "stiffness_scale": c.stiffness_scale,
-            "stiffness": {m.joint(j).name: float(m.jnt_stiffness[j]) for j in range(m.njnt)
-                          if m.jnt_stiffness[j] > 0},
-            "stiffness_units": "N m/rad (hinges), N/m (slides)",
-        })
+        comp.update(
+            {
+                "model": "Gauss-pair bending hinges, k = 2EI/L at x = L/2 (1 -/+ 1/sqrt 3)",
+                "links": list(c.links),
+                "torsion": c.torsion,
+                "axial": c.axial,
+                "stiffness_scale": c.stiffness_scale,
+                "stiffness": {
+                    m.joint(j).name: float(m.jnt_stiffness[j])
+                    for j in range(m.njnt)
+                    if m.jnt_stiffness[j] > 0
+                },
+                "stiffness_units": "N m/rad (hinges), N/m (slides)",
+            }
+        )
     out["compliance"] = comp
     return out
 
@@ -54,24 +61,38 @@ def truth_dict(world: World) -> dict:
     rb = world.probe.ball_radius
     lay = world.layout
     cal = Calibration(
-        get_model("rpy"), np.array(world.geometry.rpy),
+        get_model("rpy"),
+        np.array(world.geometry.rpy),
         centers={s.label: s.center for s in lay.spheres},
         radii={s.label: s.radius + rb for s in lay.spheres},
         points={p.label: p.point for p in lay.points},
-        fit={"method": "truth", "status": "exact", "rms_um": 0.0, "iterations": 0,
-             "history": []},
-        provenance={"source": "armcal simulate", "scenario": world.scenario.name,
-                    "seed": world.seed, "scenario_sha256": world.scenario.content_hash()},
+        fit={"method": "truth", "status": "exact", "rms_um": 0.0, "iterations": 0, "history": []},
+        provenance={
+            "source": "armcal simulate",
+            "scenario": world.scenario.name,
+            "seed": world.seed,
+            "scenario_sha256": world.scenario.content_hash(),
+        },
     )
     d = cal.to_dict()
     for s in lay.spheres:
-        d["artifacts"][s.label].update({
-            "type": "sphere", "placement": s.placement, "probe_radius_mm": rb * 1e3,
-            "artifact_radius_mm": s.radius * 1e3})
+        d["artifacts"][s.label].update(
+            {
+                "type": "sphere",
+                "placement": s.placement,
+                "probe_radius_mm": rb * 1e3,
+                "artifact_radius_mm": s.radius * 1e3,
+            }
+        )
     for p in lay.points:
-        d["artifacts"][p.label].update({
-            "type": "cone_seat", "placement": p.placement, "probe_radius_mm": rb * 1e3,
-            "axis": [float(v) for v in p.axis]})
+        d["artifacts"][p.label].update(
+            {
+                "type": "cone_seat",
+                "placement": p.placement,
+                "probe_radius_mm": rb * 1e3,
+                "axis": [float(v) for v in p.axis],
+            }
+        )
     d["rpy_exact"] = bool(world.rpy_exact)
     if not world.rpy_exact:
         d["physical"] = physical(world)

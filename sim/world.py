@@ -49,19 +49,35 @@ class World:
 
     def spec(self, with_artifacts: bool = False) -> mujoco.MjSpec:
         """MjSpec of the true arm (errors + compliance)."""
-        return build_arm_spec(self.arm, self.geometry, self.probe, self.compliance,
-                              self.gravity, self.layout if with_artifacts else None,
-                              name=f"{self.scenario.name}_true")
+        return build_arm_spec(
+            self.arm,
+            self.geometry,
+            self.probe,
+            self.compliance,
+            self.gravity,
+            self.layout if with_artifacts else None,
+            name=f"{self.scenario.name}_true",
+        )
 
     def nominal_spec(self, with_artifacts: bool = False) -> mujoco.MjSpec:
         """MjSpec of the nominal, rigid arm."""
-        return build_arm_spec(self.arm, TrueGeometry(self.arm.nominal_rpy), self.probe, None,
-                              self.gravity, self.layout if with_artifacts else None,
-                              name=f"{self.scenario.name}_nominal")
+        return build_arm_spec(
+            self.arm,
+            TrueGeometry(self.arm.nominal_rpy),
+            self.probe,
+            None,
+            self.gravity,
+            self.layout if with_artifacts else None,
+            name=f"{self.scenario.name}_nominal",
+        )
 
     def nominal_arm(self) -> NominalArm:
-        return NominalArm.from_rpy(self.arm.nominal_rpy, self.arm.joint_ranges,
-                                   [lk.outer_diameter / 2 for lk in self.arm.links], self.probe)
+        return NominalArm.from_rpy(
+            self.arm.nominal_rpy,
+            self.arm.joint_ranges,
+            [lk.outer_diameter / 2 for lk in self.arm.links],
+            self.probe,
+        )
 
 
 def build_world(scenario: Scenario, seed: int | None = None) -> World:
@@ -71,16 +87,25 @@ def build_world(scenario: Scenario, seed: int | None = None) -> World:
     geometry = draw_geometry(arm.nominal_rpy, scenario.errors, stream(seed, 0))
     encoders = draw_encoders(scenario.encoder, stream(seed, 1))
     p = scenario.probe
-    probe = ProbeSpec(p.ball_radius_mm * 1e-3, p.stylus_length_mm * 1e-3,
-                      p.stylus_diameter_mm * 0.5e-3)
+    probe = ProbeSpec(
+        p.ball_radius_mm * 1e-3, p.stylus_length_mm * 1e-3, p.stylus_diameter_mm * 0.5e-3
+    )
     c = scenario.compliance
-    compliance = (ComplianceSpec(tuple(c.links), c.torsion, c.axial, c.stiffness_scale,
-                                 c.material) if c.enabled else None)
+    compliance = (
+        ComplianceSpec(tuple(c.links), c.torsion, c.axial, c.stiffness_scale, c.material)
+        if c.enabled
+        else None
+    )
     if c.material and c.material not in arm.materials:
         from calib.errors import ArmcalError
-        raise ArmcalError(f"{scenario.source}: compliance.material: expected one of "
-                          f"{', '.join(arm.materials)}, got {c.material!r}")
-    lay = layout(scenario.artifacts, probe.ball_radius, scenario.planner.table_z_mm * 1e-3,
-                 scenario.source)
-    return World(scenario, seed, arm, geometry, encoders, lay, probe, compliance,
-                 c.gravity_m_s2, p.force_n)
+
+        raise ArmcalError(
+            f"{scenario.source}: compliance.material: expected one of "
+            f"{', '.join(arm.materials)}, got {c.material!r}"
+        )
+    lay = layout(
+        scenario.artifacts, probe.ball_radius, scenario.planner.table_z_mm * 1e-3, scenario.source
+    )
+    return World(
+        scenario, seed, arm, geometry, encoders, lay, probe, compliance, c.gravity_m_s2, p.force_n
+    )

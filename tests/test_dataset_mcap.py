@@ -40,8 +40,12 @@ def test_dataset_round_trip(small, files):
     ds = read_dataset(files[1])
     assert len(ds) == len(small.touches) == 40 + 50 + 10
     assert list(ds.labels) == list(small.labels)
-    for a, b in [(ds.measured, small.measured), (ds.joints_true, small.joints_true),
-                 (ds.tips, small.tips), (ds.deflections, small.deflections)]:
+    for a, b in [
+        (ds.measured, small.measured),
+        (ds.joints_true, small.joints_true),
+        (ds.tips, small.tips),
+        (ds.deflections, small.deflections),
+    ]:
         assert np.allclose(a, b, rtol=1e-15, atol=1e-18)  # unit-conversion rounding only
     assert ds.seed == small.world.seed
     assert ds.scenario_config().content_hash() == small.world.scenario.content_hash()
@@ -70,6 +74,7 @@ def test_official_reader_schemas_and_probe_messages_valid(files):
 
 def test_foxglove_messages_decode(files):
     from mcap_protobuf.decoder import DecoderFactory
+
     with open(files[1], "rb") as f:
         r = make_reader(f, decoder_factories=[DecoderFactory()])
         tf = [m for _, _, _, m in r.iter_decoded_messages(topics=["/tf"])]
@@ -85,7 +90,7 @@ def test_truncated_and_corrupted_files_are_rejected(files, tmp_path):
         read_dataset(cut)
     bad = bytearray(data)
     mid = len(bad) // 2
-    bad[mid: mid + 64] = bytes(64)
+    bad[mid : mid + 64] = bytes(64)
     broken = tmp_path / "broken.mcap"
     broken.write_bytes(bytes(bad))
     with pytest.raises(ArmcalError, match="broken.mcap"):
@@ -117,6 +122,7 @@ def test_export_csv_and_truth(small, files):
     assert "cone" in cal.points
     # the rpy+ truth with true joints plus deflection gives the true tips
     from calib.parameters import from_file
+
     m = get_model("rpy+")
     x = from_file(m.parameters, t["rpy_plus"]["parameters"], "truth")
     assert np.allclose(m.tips(x, small.joints_true) + small.deflections, small.tips, atol=1e-12)

@@ -130,8 +130,15 @@ def test_static_equilibrium_balances_mujoco_forces():
     d.qvel[:] = 0
     d.qfrc_applied[:] = 0
     mujoco.mj_forward(m, d)
-    mujoco.mj_applyFT(m, d, force, np.zeros(3), d.site_xpos[solver.site],
-                      m.site_bodyid[solver.site], d.qfrc_applied)
+    mujoco.mj_applyFT(
+        m,
+        d,
+        force,
+        np.zeros(3),
+        d.site_xpos[solver.site],
+        m.site_bodyid[solver.site],
+        d.qfrc_applied,
+    )
     mujoco.mj_forward(m, d)
     resid = d.qfrc_smooth[solver.c_v]
     assert np.max(np.abs(resid)) <= 1e-9 * np.max(np.abs(solver.k * eq.compliance))

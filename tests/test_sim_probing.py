@@ -27,8 +27,9 @@ def test_every_touch_lies_on_its_artifact(complete):
     for s in w.layout.spheres:
         m = r.labels == s.label
         assert m.sum() > 0
-        worst = max(worst, np.max(np.abs(np.linalg.norm(r.tips[m] - s.center, axis=1)
-                                         - (s.radius + rb))))
+        worst = max(
+            worst, np.max(np.abs(np.linalg.norm(r.tips[m] - s.center, axis=1) - (s.radius + rb)))
+        )
     for p in w.layout.points:
         m = r.labels == p.label
         assert m.sum() == 10
@@ -74,8 +75,9 @@ def test_touches_on_probed_sphere_have_no_gap(rigid):
     ball = m.geom("probe_ball").id
     for t in rigid.touches[::10]:
         d.qpos[:] = 0
-        for n, v in zip(("d0", "theta1", "theta2", "theta3"), (t.travel, *t.joints_true[1:]),
-                        strict=True):
+        for n, v in zip(
+            ("d0", "theta1", "theta2", "theta3"), (t.travel, *t.joints_true[1:]), strict=True
+        ):
             d.qpos[m.joint(n).qposadr[0]] = v
         mujoco.mj_forward(m, d)
         fromto = np.zeros(6)
@@ -90,8 +92,9 @@ def test_redundancy_is_spread(rigid):
 
 
 def test_same_result_for_any_worker_count():
-    sc = load_scenario("compliant").replace({"artifacts": load_scenario("compliant")
-                                             .to_dict()["artifacts"][:2]})
+    sc = load_scenario("compliant").replace(
+        {"artifacts": load_scenario("compliant").to_dict()["artifacts"][:2]}
+    )
     a = simulate_scenario(sc, seed=11, workers=1)
     b = simulate_scenario(sc, seed=11, workers=2)
     assert np.array_equal(a.measured, b.measured)
@@ -111,8 +114,12 @@ def test_unreachable_placement_names_it():
 
 def test_true_tips_from_measured_joints_remove_encoder_systematics(complete):
     sc = complete.world.scenario
-    tips = true_tips(sc, complete.world.seed, complete.measured[:10],
-                     np.array([t.force for t in complete.touches[:10]]))
+    tips = true_tips(
+        sc,
+        complete.world.seed,
+        complete.measured[:10],
+        np.array([t.force for t in complete.touches[:10]]),
+    )
     # noise and quantisation remain: about 0.2" at 0.6 m ~ 1 um
     err = np.linalg.norm(tips - complete.tips[:10], axis=1)
     assert np.max(err) < 1e-5

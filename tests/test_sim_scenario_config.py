@@ -39,21 +39,27 @@ def _write(tmp_path, text):
 ART = '\n[[artifacts]]\nname = "S"\n'
 
 
-@pytest.mark.parametrize("text, pattern", [
-    ('name = "x"\nbogus = 1\n' + ART, r"bad.toml: unknown key\(s\) bogus"),
-    ('[errors]\nangel_deg = 0.1\n' + ART, r"bad.toml: errors: unknown key\(s\) angel_deg"),
-    ('[errors]\nangle_deg = 3.0\n' + ART, r"errors.angle_deg: expected a number in \[0.0, 1.0\]"),
-    ('[errors]\nmode = "wild"\n' + ART, r"errors.mode: expected one of random, explicit, none"),
-    ('[probe]\nforce_n = "lots"\n' + ART, r"probe.force_n: expected a number"),
-    ('[compliance]\nenabled = 1\n' + ART, r"compliance.enabled: expected true or false"),
-    ('seed = -1\n' + ART, r"bad.toml: seed: expected an integer"),
-    (ART + 'center_mm = [1.0, 2.0]\n', r"artifacts\[0\].center_mm: expected 3 entries"),
-    (ART + 'plan = "spiral"\n', r"artifacts\[0\].plan: expected one of"),
-    (ART + 'colour = "red"\n', r"artifacts\[0\]: unknown key\(s\) colour"),
-    ('name = "x"\n', r"artifacts: expected at least one"),
-    ('name = "x\n', r"bad.toml: not valid TOML"),
-    (ART + ART, r"duplicate name"),
-])
+@pytest.mark.parametrize(
+    "text, pattern",
+    [
+        ('name = "x"\nbogus = 1\n' + ART, r"bad.toml: unknown key\(s\) bogus"),
+        ("[errors]\nangel_deg = 0.1\n" + ART, r"bad.toml: errors: unknown key\(s\) angel_deg"),
+        (
+            "[errors]\nangle_deg = 3.0\n" + ART,
+            r"errors.angle_deg: expected a number in \[0.0, 1.0\]",
+        ),
+        ('[errors]\nmode = "wild"\n' + ART, r"errors.mode: expected one of random, explicit, none"),
+        ('[probe]\nforce_n = "lots"\n' + ART, r"probe.force_n: expected a number"),
+        ("[compliance]\nenabled = 1\n" + ART, r"compliance.enabled: expected true or false"),
+        ("seed = -1\n" + ART, r"bad.toml: seed: expected an integer"),
+        (ART + "center_mm = [1.0, 2.0]\n", r"artifacts\[0\].center_mm: expected 3 entries"),
+        (ART + 'plan = "spiral"\n', r"artifacts\[0\].plan: expected one of"),
+        (ART + 'colour = "red"\n', r"artifacts\[0\]: unknown key\(s\) colour"),
+        ('name = "x"\n', r"artifacts: expected at least one"),
+        ('name = "x\n', r"bad.toml: not valid TOML"),
+        (ART + ART, r"duplicate name"),
+    ],
+)
 def test_bad_scenarios_are_rejected_naming_the_key(tmp_path, text, pattern):
     with pytest.raises(ArmcalError, match=pattern):
         load_scenario(_write(tmp_path, text))
