@@ -48,6 +48,8 @@ def cma_es(problem: Problem, u0: np.ndarray | None = None, *, seed: int | None =
     """
     import cma
 
+    if "max_iterations" in unknown:  # the common interface's name for the cap
+        max_generations = unknown.pop("max_iterations")
     check_options(method, unknown)
     gmax = check_range(method, "max_generations", max_generations, 1, 10**7, integer=True)
     lam = None if population is None else check_range(method, "population", population, 2,

@@ -46,6 +46,8 @@ def differential_evolution(problem: Problem, u0: np.ndarray | None = None, *,
     popsize: population = popsize x n_free (scipy's convention); tol: scipy's relative
     convergence tolerance on the population's f; target_um: stop when f <= target.
     """
+    if "max_iterations" in unknown:  # the common interface's name for the cap
+        max_generations = unknown.pop("max_iterations")
     check_options(method, unknown)
     gmax = check_range(method, "max_generations", max_generations, 1, 10**7, integer=True)
     popsize = check_range(method, "popsize", popsize, 1, 10000, integer=True)

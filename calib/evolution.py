@@ -15,9 +15,11 @@ per generation and ends through :func:`calib.result.finish` with the solved cent
 so the result's ``rms_um`` is the paper's f recomputed from the returned parameters and
 centres.
 
-Hybrid options: everything but ``lm_options`` goes to the population stage;
-``lm_options`` (dict) goes to :func:`calib.lm.levenberg_marquardt`. The hybrid's history is
-the population stage's followed by LM's (``stage`` = "global" / "lm", iterations continuing).
+Hybrid options: ``loss``, ``f_scale``, ``ftol``, ``xtol``, ``rcond`` and ``lm_options`` (dict)
+go to :func:`calib.lm.levenberg_marquardt`; everything else to the population stage
+(``max_iterations`` is its generation cap, as for the population methods). The hybrid's
+history is the population stage's followed by LM's steps (``stage`` = "global" / "lm",
+iterations continuing).
 """
 
 from __future__ import annotations
@@ -33,6 +35,9 @@ from .lm import levenberg_marquardt
 from .residuals import Problem
 from .result import CalibrationResult, finish
 
+#: options a hybrid passes to its LM stage
+LM_KEYS = {"loss", "f_scale", "ftol", "xtol", "rcond"}
+
 GLOBAL_METHODS = {"ga": general_ga, "nga": normalized_ga, "cmaes": cma_es,
                   "de": differential_evolution}
 
@@ -46,6 +51,9 @@ def _hybrid(name: str):
         if lm_options is not None and not isinstance(lm_options, dict):
             raise ArmcalError(f"{name}+lm: lm_options must be a dict of LM options")
         options.pop("method", None)
+        lm_options = dict(lm_options or {})
+        for key in LM_KEYS & set(options):  # robust loss etc. belong to the LM stage
+            lm_options[key] = options.pop(key)
         first = stage1(problem, u0, seed=seed, callback=None, method=f"{name}+lm", **options)
         history = [dict(e, stage="global") for e in first.history]
         if callback:
@@ -55,13 +63,15 @@ def _hybrid(name: str):
         e0, t0 = first.evaluations, first.seconds
 
         def relay(e):
+            if e["iteration"] == 0:  # LM's start is the population stage's last state
+                return
             entry = dict(e, iteration=n0 + e["iteration"], evaluations=e0 + e["evaluations"],
                          seconds=t0 + e["seconds"], stage="lm")
             history.append(entry)
             if callback:
                 callback(entry)
 
-        second = levenberg_marquardt(problem, first.u, callback=relay, **(lm_options or {}))
+        second = levenberg_marquardt(problem, first.u, callback=relay, **lm_options)
         return finish(problem, second.u, method=f"{name}+lm", status=second.status,
                       message=f"{name}: {first.status} ({first.message}); lm: {second.message}",
                       iterations=n0 + second.iterations,

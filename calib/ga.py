@@ -93,9 +93,11 @@ def genetic_algorithm(problem: Problem, u0: np.ndarray | None = None, *,
     problem: the calibration problem; u0: (n_unknowns,) start, whose free parameters are the
     centre of the search box (default: nominal). Options as in the module docstring.
     History entries add ``population_best_um`` (best f of that generation; never increases
-    with elitism), ``population_size``, ``pc_mean``, ``pm_mean``.
+    with elitism), ``population_size`` and, from generation 2, ``pc_mean``, ``pm_mean``.
     """
     method = method or ("nga" if adaptive else "ga")
+    if "max_iterations" in unknown:  # the common interface's name for the cap
+        max_generations = unknown.pop("max_iterations")
     check_options(method, unknown)
     n = check_range(method, "population", population, 4, 100000, integer=True)
     gmax = check_range(method, "max_generations", max_generations, 1, 10**7, integer=True)
@@ -140,7 +142,7 @@ def genetic_algorithm(problem: Problem, u0: np.ndarray | None = None, *,
     ib = int(np.argmin(f))
     best_g, best_f, best_u = genes[ib].copy(), float(f[ib]), U[ib].copy()
     hist.record(1, best_f, objective.evaluations, population_best_um=float(f.min()) * 1e6,
-                population_size=len(f), pc_mean=float("nan"), pm_mean=float("nan"))
+                population_size=len(f))
     status, message = "max_iterations", f"stopped after {gmax} generations"
     gen = 1
     while True:

@@ -311,5 +311,10 @@ def test_hybrid_history_continues_into_lm(case):
     stages = [e["stage"] for e in r.history]
     assert stages[0] == "global" and stages[-1] == "lm"
     assert r.extra["global_iterations"] == 15
+    f = [e["rms_um"] for e in r.history]
+    assert all(b <= a for a, b in zip(f, f[1:], strict=False))
+    assert [e["iteration"] for e in r.history] == list(range(1, len(r.history) + 1))
+    r = calibrate(case["problem"], "nga+lm", seed=1, max_iterations=5, loss="soft_l1")
+    assert r.extra["global_iterations"] == 5 and r.status == "converged"
     with pytest.raises(ArmcalError, match="lm_options"):
         calibrate(case["problem"], "cmaes+lm", lm_options=3)
