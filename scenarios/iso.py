@@ -64,9 +64,11 @@ def enclosing_sphere_diameter(points: np.ndarray) -> float:
     return float(2 * best)
 
 
-def ldia(groups: list[np.ndarray]) -> dict:
-    """LDia: centres fitted per articulation (each (n, 3), n >= 4), enclosing diameter [m]."""
-    centres = np.array([fit_sphere(np.asarray(g, float))[0] for g in groups])
+def ldia(groups: list[np.ndarray], radius: float | None = None) -> dict:
+    """LDia: centres fitted per articulation (each (n, 3), n >= 4; with the calibrated
+    ``radius`` when given: 5 points on a cap fix a centre, not a radius), enclosing
+    diameter [m]."""
+    centres = np.array([fit_sphere(np.asarray(g, float), radius)[0] for g in groups])
     return {"ldia": enclosing_sphere_diameter(centres), "centres": centres}
 
 
@@ -114,14 +116,20 @@ def evaluate(model, params, data, artifacts) -> dict:
             r = single_point(pts)
             out["points"][lab] = {"n": int(len(pts)), "spat_2sigma_um": r["spat_2sigma"] * 1e6,
                                   "spat_max_um": r["spat_max"] * 1e6}
+    in_groups = set()
     for g, labs in artifacts.articulations.items():
+        in_groups |= set(labs)
         groups = [tips[labels == lab] for lab in labs if np.sum(labels == lab) >= 4]
         if len(groups) >= 2:
-            out["ldia"][g] = ldia(groups)["ldia"] * 1e6
+            radius = artifacts.spheres[labs[0]]
+            out["ldia"][g] = ldia(groups, radius)["ldia"] * 1e6
     s = {}
-    if out["spheres"]:
-        s["psize_um"] = max((v["psize_um"] for v in out["spheres"].values()), key=abs)
-        s["pform_um"] = max(v["pform_um"] for v in out["spheres"].values())
+    # PSize/PForm: the 25-point sphere tests (ISO 10360-12); any sphere if none has 25 points
+    test = {k: v for k, v in out["spheres"].items() if v["n"] >= 25 and k not in in_groups}
+    test = test or {k: v for k, v in out["spheres"].items() if k not in in_groups}
+    if test:
+        s["psize_um"] = max((v["psize_um"] for v in test.values()), key=abs)
+        s["pform_um"] = max(v["pform_um"] for v in test.values())
     if out["lengths"]:
         s["euni_um"] = max(abs(v["error_um"]) for v in out["lengths"])
     if out["points"]:

@@ -43,14 +43,15 @@ def pin_threads() -> None:
 
 
 # ------------------------------------------------------------------------ worker tasks
-def simulate_task(key: str, scenario: dict, seed: int, path: str) -> dict:
+def simulate_task(key: str, scenario: dict, seed: int, path: str, heldout: int,
+                  iso: bool) -> dict:
     """Simulate one dataset into ``path`` (atomic). Returns {key, ok, error, seconds}."""
     pin_threads()
     t = time.perf_counter()
     try:
-        from sim.commands import simulate_to_file
+        from .scoring import prepare_dataset
 
-        simulate_to_file(scenario, seed, path)
+        prepare_dataset(scenario, seed, path[: -len(".mcap")], heldout, iso)
         return {"key": key, "ok": True, "error": None, "seconds": time.perf_counter() - t}
     except ArmcalError as e:
         return {"key": key, "ok": False, "error": str(e), "seconds": time.perf_counter() - t}
@@ -208,15 +209,16 @@ def run_suite(suite: Suite, out_dir: str | Path, workers: int = 1, executor: str
     results = ResultsFile(rpath)
     n_failed = 0
     try:
-        needed = {c.dataset_key: (c.scenario, c.seed) for c in todo}
+        needed = {c.dataset_key: (c.scenario, c.seed, c.score) for c in todo}
         missing = {k: v for k, v in needed.items()
                    if not (out / "datasets" / f"{k}.mcap").exists()}
         sim_errors = {}
         if missing:
             bar = tqdm(total=len(missing), desc="simulate", unit="dataset", file=sys.stderr,
                        disable=not progress, dynamic_ncols=True)
-            args = [(k, sc, seed, str(out / "datasets" / f"{k}.mcap"))
-                    for k, (sc, seed) in sorted(missing.items())]
+            args = [(k, sc, seed, str(out / "datasets" / f"{k}.mcap"), score["heldout"],
+                     bool(score.get("iso", True)))
+                    for k, (sc, seed, score) in sorted(missing.items())]
             for r in ex.map_unordered(simulate_task, args):
                 if not r["ok"]:
                     sim_errors[r["key"]] = r["error"]
