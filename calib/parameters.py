@@ -14,7 +14,7 @@ import numpy as np
 
 from .errors import ArmcalError
 
-#: kind -> (file unit suffix, factor file/SI, column scale for rank/conditioning [SI per column unit])
+#: kind -> (file unit suffix, factor file/SI, column scale [SI per Jacobian column unit])
 UNITS = {
     "angle": ("_rad", 1.0, 1e-3),  # columns per mrad
     "length": ("_mm", 1e3, 1e-3),  # columns per mm

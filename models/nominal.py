@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import tomllib
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +15,7 @@ DATA = Path(__file__).with_name("data")
 PAPER_ARM = DATA / "paper_arm.toml"
 
 
-@lru_cache(maxsize=None)
+@cache
 def _load(path: str) -> dict:
     with open(path, "rb") as f:
         return tomllib.load(f)

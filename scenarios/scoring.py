@@ -89,11 +89,10 @@ HELDOUT_COLUMNS = ("d0_mm", "theta1_rad", "theta2_rad", "theta3_rad",
 def iso_touches(scenario: dict, seed: int):
     """Simulate the ISO groups on the case's true arm (same scenario and seed, so the same
     drawn geometry and encoders). Returns (ProbeData, artifacts JSON dict)."""
+    from calib.errors import ArmcalError
     from sim import simulate_scenario
 
     from .config import scenario_from_dict
-
-    from calib.errors import ArmcalError
 
     labels, joints, errors = [], [], {}
     arts = {"spheres": {}, "lengths": [], "points": [],
