@@ -302,10 +302,16 @@ def _verdicts(results) -> list[str]:
         f"best rigid alignment) the error goes from {w_nom:.0f} um to {w_nga:.0f} um "
         f"({work_x:.1f}x) with the normalized GA and to {w_lm:.0f} um with LM. "
         + ("Confirmed on the sphere and over the workspace." if min(sphere_x, work_x) >= 10
-           else "True on the fitted sphere only: the GA leaves the directions one sphere "
-                "cannot identify wherever its random search put them (the *unidentifiable "
-                "part* column), and that error shows up away from the sphere; LM, which does "
-                "not move along unidentifiable directions, carries over far better."
+           else (f"True on the fitted sphere only. The GA stops at its 10 um rule with an "
+                 f"error of {m('rpy/nga', 'ident_um'):.0f} um in the identifiable subspace "
+                 f"(LM: {m('rpy/lm', 'ident_um'):.0f} um), in directions the sphere "
+                 "determines only weakly, and that error grows away from the sphere. The "
+                 "unidentifiable part is not the cause: CMA-ES wanders much further along "
+                 f"unidentifiable directions ({m('rpy/cmaes', 'unident_um'):.0f} um against "
+                 f"{m('rpy/nga', 'unident_um'):.0f} um) yet reaches "
+                 f"{m('rpy/cmaes', 'workspace_um'):.0f} um over the workspace, because it "
+                 "converges: on this data, moving along them barely moves the probe once the "
+                 "base frame is aligned.")
            if sphere_x >= 10 else "Not reproduced."))
     return out
 
