@@ -75,8 +75,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--csv")
     p.add_argument("--truth")
 
-    p = sub.add_parser("demo", help="the main job on the built-in default scenario")
+    p = sub.add_parser("demo", help="the main job: the smoke suite and its report")
     p.add_argument("--out", default="out")
+    p.add_argument("--workers", type=int, default=2)
 
     p = sub.add_parser("reproduce-paper", help="reproduce the paper's tables with ground truth")
     p.add_argument("--quick", action="store_true")
@@ -111,11 +112,15 @@ def _dispatch(args) -> int:
     if c == "demo":
         from .demo import run_demo
 
-        return run_demo(args.out)
+        return run_demo(args.out, args.workers)
     if c == "simulate":
         from sim.commands import simulate
 
-        simulate(args.scenario, args.out, args.seed, workers=args.workers)
+        s = simulate(args.scenario, args.out, args.seed, workers=args.workers)
+        print(f"armcal simulate: {s['scenario']} seed {s['seed']}: {s['n_touches']} touches "
+              f"on {', '.join(s['placements'])}; rpy_exact={s['rpy_exact']}; max deflection "
+              f"{s['max_deflection_um']:.2f} um; {s['seconds']:.1f} s -> {s['out']}",
+              file=sys.stderr)
         return 0
     if c == "export":
         from sim.commands import export

@@ -124,7 +124,9 @@ def evaluate(model, params, data, artifacts) -> dict:
             radius = artifacts.spheres[labs[0]]
             out["ldia"][g] = ldia(groups, radius)["ldia"] * 1e6
     s = {}
-    # PSize/PForm: the 25-point sphere tests (ISO 10360-12); any sphere if none has 25 points
+    # PSize/PForm: the 25-point sphere tests (ISO 10360-12): spheres that are neither ball-bar
+    # ends nor articulation groups; any such sphere if none has 25 points
+    in_groups |= {lab for a, b, _ in artifacts.lengths for lab in (a, b)}
     test = {k: v for k, v in out["spheres"].items() if v["n"] >= 25 and k not in in_groups}
     test = test or {k: v for k, v in out["spheres"].items() if k not in in_groups}
     if test:

@@ -116,30 +116,62 @@ def _plots(records, out: Path) -> list[tuple[str, str]]:
         _savefig(fig, out / "convergence.png")
         made.append(("Convergence", "convergence.png"))
     plt.close(fig)
-    # 2. accuracy vs every numeric grid axis
-    axes_keys = sorted({k for r in records for k, v in r.get("axes", {}).items()
-                        if isinstance(v, int | float) and not isinstance(v, bool)})
+    # 2. accuracy vs every grid axis: lines for numbers, grouped bars for other values
+    axes_keys = sorted({k for r in records for k in r.get("axes", {})})
     for key in axes_keys:
+        values = sorted({json.dumps(r["axes"][key]) for r in records if key in r["axes"]})
+        numeric = all(isinstance(json.loads(v), int | float) and
+                      not isinstance(json.loads(v), bool) for v in values)
         fig, ax = plt.subplots(figsize=(7, 4))
-        for (model, method), recs in sorted(_group(records, ["model", "method"]).items()):
+        groups = sorted(_group(records, ["model", "method"]).items())
+        width = 0.8 / max(len(groups), 1)
+        for gi, ((model, method), recs) in enumerate(groups):
             by = defaultdict(list)
             for r in recs:
                 if key in r.get("axes", {}):
-                    by[r["axes"][key]].append(r.get("heldout_rms_um"))
-            xs = sorted(by)
+                    by[json.dumps(r["axes"][key])].append(r.get("heldout_rms_um"))
+            xs = [v for v in values if v in by]
             stats = [_ci(by[x]) for x in xs]
-            ax.errorbar(xs, [s[0] for s in stats],
-                        yerr=[0 if not math.isfinite(s[2]) else s[2] for s in stats],
-                        marker="o", capsize=3,
-                        label=f"{json.loads(model)}/{json.loads(method)}")
+            yerr = [0 if not math.isfinite(st[2]) else st[2] for st in stats]
+            label = f"{json.loads(model)}/{json.loads(method)}"
+            if numeric:
+                ax.errorbar([json.loads(x) for x in xs], [st[0] for st in stats], yerr=yerr,
+                            marker="o", capsize=3, label=label)
+            else:
+                pos = [values.index(x) + (gi - (len(groups) - 1) / 2) * width for x in xs]
+                ax.bar(pos, [st[0] for st in stats], width, yerr=yerr, capsize=3, label=label)
+        if not numeric:
+            ax.set_xticks(range(len(values)), [str(json.loads(v)) for v in values])
+        elif "noise" in key or "stiffness" in key:
+            ax.set_xscale("log")
         ax.set(xlabel=key, ylabel="held-out RMS [µm]", yscale="log",
                title=f"Accuracy vs {key} (mean, 95 % CI over seeds)")
-        if "noise" in key or "stiffness" in key:
-            ax.set_xscale("log")
         ax.legend(fontsize=8)
         name = f"vs_{key.replace('.', '_')}.png"
         _savefig(fig, out / name)
         made.append((f"Accuracy vs {key}", name))
+        plt.close(fig)
+    # 2b. variants (named alternatives) as categories
+    variants = sorted({r.get("variant") or "" for r in records})
+    if len(variants) > 1:
+        fig, ax = plt.subplots(figsize=(8, 4))
+        groups = sorted(_group(records, ["model", "method"]).items())
+        width = 0.8 / max(len(groups), 1)
+        for gi, ((model, method), recs) in enumerate(groups):
+            by = defaultdict(list)
+            for r in recs:
+                by[r.get("variant") or ""].append(r.get("heldout_rms_um"))
+            stats = [_ci(by[v]) for v in variants]
+            ax.bar([i + (gi - (len(groups) - 1) / 2) * width for i in range(len(variants))],
+                   [st[0] for st in stats], width,
+                   yerr=[0 if not math.isfinite(st[2]) else st[2] for st in stats], capsize=3,
+                   label=f"{json.loads(model)}/{json.loads(method)}")
+        ax.set_xticks(range(len(variants)), variants)
+        ax.set(ylabel="held-out RMS [µm]", yscale="log",
+               title="Accuracy per variant (mean, 95 % CI over seeds)")
+        ax.legend(fontsize=8)
+        _savefig(fig, out / "variants.png")
+        made.append(("Accuracy per variant", "variants.png"))
         plt.close(fig)
     # 3. models and methods compared (pooled over everything else)
     for field, title in (("model", "Kinematic models"), ("method", "Calibration methods")):

@@ -190,7 +190,7 @@ def suite_from_dict(d: dict, source: str, base_dir: Path | None = None) -> Suite
 def load_suite(path: str | Path) -> Suite:
     """Read a suite file (a bare name looks in ``scenarios/suites/``)."""
     p = Path(path)
-    if not p.exists() and not p.suffix and (SUITE_DIR / f"{p}.toml").exists():
+    if not p.is_file() and not p.suffix and (SUITE_DIR / f"{p}.toml").exists():
         p = SUITE_DIR / f"{p}.toml"
     try:
         with open(p, "rb") as f:
