@@ -36,15 +36,25 @@ def _loss(z: np.ndarray, loss: str):
 def levenberg_marquardt(problem: Problem, u0: np.ndarray | None = None, *,
                         max_iterations: int = 100, ftol: float = 1e-12, xtol: float = 1e-12,
                         rcond: float = RCOND, loss: str = "linear", f_scale: float = 1e-5,
-                        callback=None, **_ignored) -> CalibrationResult:
+                        callback=None, seed: int | None = None,
+                        **unknown) -> CalibrationResult:
     """Minimise the problem's residuals from ``u0`` (default: nominal with fitted centres).
 
     loss / f_scale [m]: robust loss and its scale (residuals beyond f_scale are downweighted).
-    callback(entry) is called with each history entry.
+    callback(entry) is called with each history entry. ``seed`` is accepted for the common
+    calibrator interface; LM draws nothing at random.
     """
     started = time.perf_counter()
+    if unknown:
+        raise ArmcalError(f"lm: unknown option(s) {sorted(unknown)}; expected max_iterations, "
+                          "ftol, xtol, rcond, loss, f_scale")
     _loss(np.zeros(1), loss)  # validate early
+    if not (isinstance(max_iterations, int) and max_iterations >= 0):
+        raise ArmcalError(f"lm: max_iterations must be an integer >= 0, got {max_iterations!r}")
     u = problem.initial() if u0 is None else np.asarray(u0, dtype=float).copy()
+    if u.shape != (problem.n_unknowns,):
+        raise ArmcalError(f"lm: u0 must have shape ({problem.n_unknowns},) for this problem "
+                          f"(free parameters, centres, points, radius), got {u.shape}")
     s = problem.column_scales
     fs2 = f_scale**2
 

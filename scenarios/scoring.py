@@ -203,12 +203,14 @@ def _iso_metrics(model, params, base: str) -> dict:
 
 
 def score_case(case: Case, dataset_path: str) -> dict:
+    from pathlib import Path
+
     from sim import read_dataset
 
     base = dataset_path[: -len(".mcap")]
     ds = read_dataset(dataset_path)
     model = get_model(case.model)
-    arts = artifacts_from_dict(ds.truth["artifacts_input"], dataset_path,
+    arts = artifacts_from_dict(ds.truth["artifacts_input"], f"dataset {Path(dataset_path).name}",
                                fit_radius=bool(case.calibrate.get("fit_radius", False)))
     x0 = nominal_parameters(model.name)
     free = np.ones(model.n_params, bool)
@@ -216,7 +218,10 @@ def score_case(case: Case, dataset_path: str) -> dict:
         free = select(model.parameters, case.calibrate["free"])
     elif case.calibrate.get("fix"):
         free = ~select(model.parameters, case.calibrate["fix"])
-    problem = Problem(model, ds.probes, arts, x0, free)
+    # name the dataset, not the folder it sits in: results must not depend on the run's DIR
+    name = Path(dataset_path).name
+    data = ProbeData(ds.labels, ds.measured, f"dataset {name}")
+    problem = Problem(model, data, arts, x0, free)
     options = dict(case.calibrate.get("method_options", {}).get(case.method, {}))
     for k in ("max_iterations", "loss"):
         if k in case.calibrate:

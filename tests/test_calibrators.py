@@ -155,14 +155,6 @@ class TestLM(CalibratorMixin):
     seeded = False
     bad_value = ("loss", "bogus")
 
-    @pytest.mark.xfail(strict=True, reason="lm accepts and ignores unknown options (lead's lm.py)")
-    def test_bad_option_is_one_clear_error(self, case):
-        super().test_bad_option_is_one_clear_error(case)
-
-    @pytest.mark.xfail(strict=True, reason="lm does not check u0's shape (lead's lm.py)")
-    def test_bad_start_vector(self, case):
-        super().test_bad_start_vector(case)
-
 
 class TestGeneralGA(CalibratorMixin):
     method = "ga"

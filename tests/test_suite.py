@@ -1,0 +1,142 @@
+"""Suites: expansion, validation, runner determinism across executors, resume, report."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from calib.errors import ArmcalError
+from scenarios.cli import main
+from scenarios.report import write_report
+from scenarios.runner import read_results, run_suite
+from scenarios.suite import load_suite, suite_from_dict
+
+SUITES = Path(__file__).resolve().parents[1] / "scenarios" / "suites"
+
+TINY = {
+    "name": "tiny",
+    "base": "rigid",
+    "seeds": [1, 2],
+    "models": ["rpy"],
+    "methods": ["lm"],
+    "overrides": {"artifacts": [
+        {"name": "S1", "center_mm": [300.0, 0.0, 100.0], "pole": [-0.93, 0.0, 0.37],
+         "cap_deg": 60.0, "plan": "random", "n_points": 20},
+        {"name": "S2", "center_mm": [0.0, -380.0, 300.0], "pole": [0.0, 0.92, 0.39],
+         "cap_deg": 60.0, "plan": "random", "n_points": 20}]},
+    "grid": {"encoder.read_noise_arcsec": [0.2, 1.0]},
+    "score": {"heldout": 20, "iso": False},
+}
+
+
+def _metrics(d: Path) -> dict:
+    return {r["case_id"]: {k: v for k, v in r.items() if "seconds" not in k}
+            for r in read_results(d / "results.jsonl")}
+
+
+@pytest.mark.parametrize("path", sorted(SUITES.glob("*.toml")), ids=lambda p: p.stem)
+def test_builtin_suites_expand_with_stable_ids(path):
+    a = load_suite(path)
+    b = load_suite(path)
+    assert [c.case_id for c in a.cases] == [c.case_id for c in b.cases]
+    assert len({c.case_id for c in a.cases}) == len(a.cases) > 0
+    d = tomllib.loads(path.read_text())
+    n = len(d.get("seeds", [0])) * len(d.get("models", ["rpy"])) * len(d.get("methods", ["lm"]))
+    for vals in d.get("grid", {}).values():
+        n *= len(vals)
+    n *= max(1, len(d.get("variants", {})))
+    assert len(a.cases) == n
+
+
+@pytest.mark.parametrize("change,needle", [
+    ({"colour": "red"}, "unknown key(s) colour"),
+    ({"models": ["rpy", "hayati"]}, "unknown model 'hayati'"),
+    ({"methods": ["simplex"]}, "unknown method 'simplex'"),
+    ({"grid": {"encoder.read_noise_arcsec": [-1.0]}}, "encoder.read_noise_arcsec"),
+    ({"grid": {"encoder.colour": [1]}}, "unknown key(s) colour"),
+    ({"score": {"heldout": 3}}, "score.heldout"),
+    ({"calibrate": {"iterations": 3}}, "calibrate: unknown key(s) iterations"),
+])
+def test_bad_suite_is_rejected_naming_the_key(change, needle):
+    with pytest.raises(ArmcalError, match=None) as e:
+        suite_from_dict({**TINY, **change}, "tiny.toml")
+    assert needle in str(e.value) and "tiny.toml" in str(e.value)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    suite = suite_from_dict(TINY, "tiny.toml")
+    base = tmp_path_factory.mktemp("suite")
+    out = {}
+    out["local1"] = base / "local1"
+    run_suite(suite, out["local1"], workers=1, progress=False)
+    out["local2"] = base / "local2"
+    run_suite(suite, out["local2"], workers=2, progress=False)
+    return suite, base, out
+
+
+def test_metrics_identical_whatever_the_worker_count(runs):
+    suite, _, out = runs
+    a, b = _metrics(out["local1"]), _metrics(out["local2"])
+    assert set(a) == {c.case_id for c in suite.cases}
+    assert a == b
+    for r in a.values():
+        assert r["status"] == "ok", r
+        assert r["heldout_rms_um"] < 15.0 and r["uncalibrated_rms_um"] > 100.0
+        assert r["param_error_id"] < 0.05  # mrad / mm on the identifiable subspace
+
+
+def test_dask_executor_gives_identical_metrics(runs):
+    pytest.importorskip("dask.distributed")
+    suite, base, out = runs
+    run_suite(suite, base / "dask", workers=2, executor="dask", progress=False)
+    assert _metrics(base / "dask") == _metrics(out["local1"])
+
+
+def test_resume_after_a_killed_run(runs):
+    suite, base, out = runs
+    d = base / "killed"
+    d.mkdir()
+    lines = (out["local1"] / "results.jsonl").read_text().splitlines()
+    # one finished case, then a line torn by the kill
+    (d / "results.jsonl").write_text(lines[0] + "\n" + lines[1][: len(lines[1]) // 2])
+    s = run_suite(suite, d, workers=1, resume=True, progress=False)
+    assert s["skipped"] == 1 and s["ran"] == len(suite.cases) - 1
+    ids = [r["case_id"] for r in read_results(d / "results.jsonl")]
+    assert sorted(ids) == sorted(c.case_id for c in suite.cases)  # nothing lost, no duplicate
+    assert _metrics(d) == _metrics(out["local1"])
+
+
+def test_existing_dir_without_resume_is_refused(runs, capsys):
+    _, _, out = runs
+    code = main(["suite", "run", str(SUITES / "smoke.toml"), "--out", str(out["local1"])])
+    assert code == 2
+    assert "already exists; use --resume" in capsys.readouterr().err
+
+
+def test_failed_case_is_recorded_and_the_suite_goes_on(tmp_path):
+    bad = dict(TINY, seeds=[1], grid={}, variants={
+        "ok": {},
+        "far": {"artifacts": [{"name": "S9", "center_mm": [2500.0, 0.0, 0.0]}]}})
+    s = run_suite(suite_from_dict(bad, "bad.toml"), tmp_path / "r", progress=False)
+    recs = {r["variant"]: r for r in read_results(tmp_path / "r" / "results.jsonl")}
+    assert recs["ok"]["status"] == "ok"
+    assert recs["far"]["status"] == "failed" and "S9" in recs["far"]["error"]
+    assert s["failed_total"] == 1
+
+
+def test_report_has_summary_table_and_plots(runs):
+    _, _, out = runs
+    path = write_report(out["local1"])
+    text = path.read_text()
+    assert "| variant | grid | model | method | n | held-out RMS [µm]" in text
+    assert "2 of 2 cases done" not in text  # 4 cases
+    assert "4 of 4 cases done: 4 ok, 0 failed" in text
+    for name in ("convergence.png", "vs_encoder_read_noise_arcsec.png"):
+        assert (out["local1"] / name).stat().st_size > 1000
+        assert f"({name})" in text
+    manifest = json.loads((out["local1"] / "suite.json").read_text())
+    assert len(manifest["cases"]) == 4
