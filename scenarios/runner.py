@@ -79,14 +79,20 @@ def case_task(case: dict, dataset_path: str) -> dict:
 
 # ---------------------------------------------------------------------------- executors
 class LocalExecutor:
-    """A process pool ('spawn': no forked state from the parent's threads)."""
+    """A process pool. 'forkserver' (where available): workers fork from a clean server
+    process that has imported the simulator and calibrators once — no state forked from the
+    parent's threads, and no per-worker import cost; 'spawn' elsewhere."""
 
     def __init__(self, workers: int):
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
-        self.pool = ProcessPoolExecutor(max_workers=workers,
-                                        mp_context=mp.get_context("spawn"),
+        if "forkserver" in mp.get_all_start_methods():
+            ctx = mp.get_context("forkserver")
+            ctx.set_forkserver_preload(["scenarios.scoring", "sim", "calib.evolution"])
+        else:  # pragma: no cover - non-POSIX
+            ctx = mp.get_context("spawn")
+        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                         initializer=pin_threads)
 
     def map_unordered(self, fn: Callable, argsets: list[tuple]):
