@@ -134,6 +134,22 @@ def result_to_calibration(res: CalibrationResult, problem: Problem, args, nomina
                        res.covariance)
 
 
+def parse_options(items: list[str]) -> dict:
+    """``KEY=VALUE`` strings -> dict; VALUE is parsed as JSON when it is JSON."""
+    import json
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ArmcalError(f"--option {item!r}: expected KEY=VALUE")
+        try:
+            out[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key.strip()] = value
+    return out
+
+
 def cmd_calibrate(args) -> int:
     if args.loss not in LOSSES:
         raise ArmcalError(f"--loss: expected one of {', '.join(LOSSES)}, got {args.loss!r}")
@@ -145,7 +161,7 @@ def cmd_calibrate(args) -> int:
         if verbose and (h["iteration"] % max(1, args.progress_every) == 0):
             print(f"  iteration {h['iteration']:5d}  f = {h['rms_um']:.4f} um", file=sys.stderr)
 
-    options = {}
+    options = parse_options(args.option)
     if args.max_iterations is not None:
         options["max_iterations"] = args.max_iterations
     if args.loss != "linear":

@@ -36,7 +36,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--loss", default="linear", help="linear, soft_l1 or huber")
     p.add_argument("--loss-scale-um", type=float, default=10.0,
                    help="robust loss scale [um] (default 10)")
-    p.add_argument("--max-iterations", type=int, default=None)
+    p.add_argument("--max-iterations", type=int, default=None,
+                   help="iteration (LM) or generation (GA, CMA-ES, DE) cap")
+    p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                   help="method option, repeatable (e.g. --option population=80 "
+                        "--option crossover=uniform); values are JSON or plain strings")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="calibration JSON to write")
     p.add_argument("--quiet", action="store_true")
