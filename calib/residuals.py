@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .artifacts import ArtifactSet
-from .errors import ArmcalError
+from .errors import ArmcalError, RankDeficientError
 from .geometry import fit_sphere
 from .io import ProbeData
 from .models import KinematicModel
@@ -75,14 +75,14 @@ class Problem:
         for lab in self.sphere_labels:
             n = int(np.sum(labels == lab))
             if n < MIN_SPHERE_TOUCHES:
-                raise ArmcalError(
+                raise RankDeficientError(
                     f"{data.source}: label {lab!r} has {n} touches; a sphere needs at least "
                     f"{MIN_SPHERE_TOUCHES}"
                 )
         for lab in self.point_labels:
             n = int(np.sum(labels == lab))
             if n < MIN_POINT_TOUCHES:
-                raise ArmcalError(
+                raise RankDeficientError(
                     f"{data.source}: label {lab!r} has {n} touches; a fixed point needs at "
                     f"least {MIN_POINT_TOUCHES}"
                 )
@@ -106,7 +106,7 @@ class Problem:
         self.n_residuals = len(self.sphere_rows) + len(self.length_values) + 3 * len(
             self.point_rows)
         if self.n_residuals < self.n_unknowns:
-            raise ArmcalError(
+            raise RankDeficientError(
                 f"{data.source}: {self.n_residuals} residuals for {self.n_unknowns} unknowns; "
                 "probe more touches or fix parameters"
             )

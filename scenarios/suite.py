@@ -51,7 +51,13 @@ TOP_KEYS = {"name", "description", "base", "seeds", "models", "methods", "overri
 CALIBRATE_KEYS = {"max_iterations", "fit_radius", "loss", "loss_scale_um", "method_options",
                   "free", "fix"}
 SCORE_KEYS = {"heldout", "iso"}
-KNOWN_METHODS = ("lm", "ga", "nga", "cmaes", "de", "nga+lm", "ga+lm", "cmaes+lm")
+
+
+def available_methods() -> list[str]:
+    from calib.calibrators import METHODS, _load_optional_backends
+
+    _load_optional_backends()
+    return sorted(METHODS)
 
 
 def _digest(obj) -> str:
@@ -126,7 +132,10 @@ def suite_from_dict(d: dict, source: str, base_dir: Path | None = None) -> Suite
     base_path = Path(base)
     if base_dir is not None and not base_path.is_absolute() and (base_dir / base).exists():
         base_path = base_dir / base
-    base_sc = load_scenario(base_path)
+    try:
+        base_sc = load_scenario(base_path)
+    except ArmcalError as e:
+        raise ArmcalError(f"{source}: base: {e}") from None
     seeds = _list(d, "seeds", int, source, [0])
     models = _list(d, "models", str, source, ["rpy"])
     for m in models:
@@ -134,10 +143,11 @@ def suite_from_dict(d: dict, source: str, base_dir: Path | None = None) -> Suite
             raise ArmcalError(f"{source}: models: unknown model {m!r}; expected one of "
                               f"{', '.join(MODELS)}")
     methods = _list(d, "methods", str, source, ["lm"])
+    known = available_methods()
     for m in methods:
-        if m not in KNOWN_METHODS:
+        if m not in known:
             raise ArmcalError(f"{source}: methods: unknown method {m!r}; expected one of "
-                              f"{', '.join(KNOWN_METHODS)}")
+                              f"{', '.join(known)}")
     overrides = d.get("overrides", {})
     grid = d.get("grid", {})
     variants = d.get("variants", {"": {}})
