@@ -112,6 +112,7 @@ def _plots(records, out: Path) -> list[tuple[str, str]]:
         ax.set(xlabel="iteration / generation", ylabel="f [µm] (log)", yscale="log",
                title="Convergence (first case of each model/method)")
         ax.set_xscale("symlog", linthresh=10)
+        ax.set_xlim(left=0)
         ax.legend(fontsize=8)
         _savefig(fig, out / "convergence.png")
         made.append(("Convergence", "convergence.png"))

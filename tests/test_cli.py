@@ -187,3 +187,47 @@ def test_console_script_exit_status(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert r.stderr.startswith("armcal: error:")
+
+
+def test_simulate_export_calibrate_iso_through_the_cli(tmp_path, capsys):
+    """The simulator's verbs wired into armcal: rigid scenario, exact truth recovered."""
+    from calib.geometry import aligned_errors
+    from scenarios.config import load_scenario
+    from sim import TrueArm, build_world
+
+    mcap = tmp_path / "rigid.mcap"
+    code, _, err = run(["simulate", "rigid", "--out", mcap, "--seed", 3], capsys)
+    assert code == 0, err
+    assert "armcal simulate: rigid seed 3" in err
+    csv_path, truth = tmp_path / "p.csv", tmp_path / "t.json"
+    assert run(["export", mcap, "--csv", csv_path, "--truth", truth], capsys)[0] == 0
+    t = json.loads(truth.read_text())
+    assert t["rpy_exact"] is True and t["schema_version"] == 1
+    arts = tmp_path / "a.json"
+    arts.write_text(json.dumps(t["artifacts_input"]))
+    cal = tmp_path / "cal.json"
+    for probes in (csv_path, mcap):  # CSV and MCAP inputs give the same calibration
+        code, _, err = run(["calibrate", probes, "--model", "rpy", "--artifacts", arts,
+                            "--out", cal, "--quiet"], capsys)
+        assert code == 0, err
+    c = read_calibration(cal)
+    arm = TrueArm(build_world(load_scenario("rigid"), 3))
+    q = arm.random_joints(50, np.random.default_rng(0))
+    err = aligned_errors(c.model.tips(c.params, q), arm.tip(q))
+    assert np.sqrt(np.mean(err**2)) < 3e-6
+    # the truth file is a calibration file: iso on the touches with it shows ~no size error
+    code, out, err = run(["iso", csv_path, "--calibration", truth, "--artifacts", arts,
+                          "--json"], capsys)
+    assert code == 0, err
+    iso = json.loads(out)
+    assert all(abs(v["psize_um"]) < 5 for v in iso["spheres"].values())
+
+
+def test_iso_needs_described_labels(tmp_path, probes, capsys):
+    cal = tmp_path / "cal.json"
+    assert run(["calibrate", probes, "--model", "rpy", "--sphere-radius-mm", 12.5,
+                "--out", cal, "--quiet"], capsys)[0] == 0
+    arts = tmp_path / "a.json"
+    arts.write_text('{"spheres": {"S0": {"radius_mm": 12.5}}}')
+    code, _, err = run(["iso", probes, "--calibration", cal, "--artifacts", arts], capsys)
+    assert code == 2 and "not described" in err
