@@ -336,18 +336,26 @@ def _build_top(d: dict, source: str) -> Scenario:
     return Scenario(**kwargs, source=source)
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario TOML file (a bare name looks in ``scenarios/``)."""
+def read_toml(path: str | Path, builtin_dir: Path, kind: str) -> tuple[dict, Path]:
+    """Parse a TOML file; a bare name (no suffix, not a file) looks in ``builtin_dir``.
+
+    Returns (content, resolved path); unreadable or invalid files raise ArmcalError.
+    """
     p = Path(path)
-    if not p.exists() and not p.suffix and (SCENARIO_DIR / f"{p}.toml").exists():
-        p = SCENARIO_DIR / f"{p}.toml"
+    if not p.is_file() and not p.suffix and (builtin_dir / f"{p}.toml").exists():
+        p = builtin_dir / f"{p}.toml"
     try:
         with open(p, "rb") as f:
-            d = tomllib.load(f)
+            return tomllib.load(f), p
     except OSError as e:
-        raise ArmcalError(f"{path}: cannot read scenario file ({e.strerror})") from None
+        raise ArmcalError(f"{path}: cannot read {kind} file ({e.strerror})") from None
     except tomllib.TOMLDecodeError as e:
         raise ArmcalError(f"{path}: not valid TOML ({e})") from None
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario TOML file (a bare name looks in ``scenarios/``)."""
+    d, _ = read_toml(path, SCENARIO_DIR, "scenario")
     return scenario_from_dict(d, str(path))
 
 

@@ -38,7 +38,6 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -199,14 +198,7 @@ def suite_from_dict(d: dict, source: str, base_dir: Path | None = None) -> Suite
 
 def load_suite(path: str | Path) -> Suite:
     """Read a suite file (a bare name looks in ``scenarios/suites/``)."""
-    p = Path(path)
-    if not p.is_file() and not p.suffix and (SUITE_DIR / f"{p}.toml").exists():
-        p = SUITE_DIR / f"{p}.toml"
-    try:
-        with open(p, "rb") as f:
-            d = tomllib.load(f)
-    except OSError as e:
-        raise ArmcalError(f"{path}: cannot read suite file ({e.strerror})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ArmcalError(f"{path}: not valid TOML ({e})") from None
+    from .config import read_toml
+
+    d, p = read_toml(path, SUITE_DIR, "suite")
     return suite_from_dict(d, str(path), p.parent)

@@ -91,12 +91,7 @@ class Prober:
     def run(self, task: TouchTask) -> TouchRecord:
         w, pl = self.world, self.world.scenario.planner
         rng = stream(w.seed, 2, task.placement, task.touch)
-        cands = candidates(
-            self.nominal,
-            task.target,
-            task.normal,
-            w.layout.obstacles,
-            rng,
+        search = dict(
             n_heights=pl.candidates,
             max_shank=task.max_shank,
             clearance=pl.clearance_mm * 1e-3,
@@ -104,21 +99,10 @@ class Prober:
             column_margin=pl.column_margin_mm * 1e-3,
             joint_margin=np.radians(pl.joint_margin_deg),
         )
+        args = (self.nominal, task.target, task.normal, w.layout.obstacles, rng)
+        cands = candidates(*args, **search)
         if not len(cands):  # marginal target: search the column height densely
-            cands = candidates(
-                self.nominal,
-                task.target,
-                task.normal,
-                w.layout.obstacles,
-                rng,
-                n_heights=pl.candidates,
-                max_shank=task.max_shank,
-                clearance=pl.clearance_mm * 1e-3,
-                stylus_clearance=0.2e-3,
-                column_margin=pl.column_margin_mm * 1e-3,
-                joint_margin=np.radians(pl.joint_margin_deg),
-                dense=True,
-            )
+            cands = candidates(*args, **search, dense=True)
         where = (
             f"{w.scenario.source}: placement {task.label!r} touch {task.touch} "
             f"(normal {np.round(task.normal, 3).tolist()})"
