@@ -72,20 +72,13 @@ class Problem:
                         f"{artifacts.source}: length {a}-{b}: no touches on {lab!r} in "
                         f"{data.source}"
                     )
-        for lab in self.sphere_labels:
-            n = int(np.sum(labels == lab))
-            if n < MIN_SPHERE_TOUCHES:
-                raise RankDeficientError(
-                    f"{data.source}: label {lab!r} has {n} touches; a sphere needs at least "
-                    f"{MIN_SPHERE_TOUCHES}"
-                )
-        for lab in self.point_labels:
-            n = int(np.sum(labels == lab))
-            if n < MIN_POINT_TOUCHES:
-                raise RankDeficientError(
-                    f"{data.source}: label {lab!r} has {n} touches; a fixed point needs at "
-                    f"least {MIN_POINT_TOUCHES}"
-                )
+        for labs, least, what in ((self.sphere_labels, MIN_SPHERE_TOUCHES, "a sphere"),
+                                  (self.point_labels, MIN_POINT_TOUCHES, "a fixed point")):
+            for lab in labs:
+                n = int(np.sum(labels == lab))
+                if n < least:
+                    raise RankDeficientError(f"{data.source}: label {lab!r} has {n} touches; "
+                                             f"{what} needs at least {least}")
         self.sphere_rows = np.flatnonzero(np.isin(labels, self.sphere_labels))
         self.point_rows = np.flatnonzero(np.isin(labels, self.point_labels))
         sidx = {lab: i for i, lab in enumerate(self.sphere_labels)}

@@ -92,6 +92,27 @@ def summary_table(records) -> str:
     return "\n".join(lines)
 
 
+def _by_category(ax, records, categories, category_of, numeric: bool) -> None:
+    """Held-out RMS per category, one series per model/method: lines with error bars for
+    numeric categories (JSON numbers), grouped bars otherwise."""
+    groups = sorted(_group(records, ["model", "method"]).items())
+    width = 0.8 / max(len(groups), 1)
+    for gi, ((model, method), recs) in enumerate(groups):
+        by = defaultdict(list)
+        for r in recs:
+            by[category_of(r)].append(r.get("heldout_rms_um"))
+        cats = [c for c in categories if c in by]
+        stats = [_ci(by[c]) for c in cats]
+        yerr = [0 if not math.isfinite(st[2]) else st[2] for st in stats]
+        label = f"{json.loads(model)}/{json.loads(method)}"
+        if numeric:
+            ax.errorbar([json.loads(c) for c in cats], [st[0] for st in stats], yerr=yerr,
+                        marker="o", capsize=3, label=label)
+        else:
+            pos = [categories.index(c) + (gi - (len(groups) - 1) / 2) * width for c in cats]
+            ax.bar(pos, [st[0] for st in stats], width, yerr=yerr, capsize=3, label=label)
+
+
 def _plots(records, out: Path) -> list[tuple[str, str]]:
     import matplotlib
 
@@ -124,23 +145,8 @@ def _plots(records, out: Path) -> list[tuple[str, str]]:
         numeric = all(isinstance(json.loads(v), int | float) and
                       not isinstance(json.loads(v), bool) for v in values)
         fig, ax = plt.subplots(figsize=(7, 4))
-        groups = sorted(_group(records, ["model", "method"]).items())
-        width = 0.8 / max(len(groups), 1)
-        for gi, ((model, method), recs) in enumerate(groups):
-            by = defaultdict(list)
-            for r in recs:
-                if key in r.get("axes", {}):
-                    by[json.dumps(r["axes"][key])].append(r.get("heldout_rms_um"))
-            xs = [v for v in values if v in by]
-            stats = [_ci(by[x]) for x in xs]
-            yerr = [0 if not math.isfinite(st[2]) else st[2] for st in stats]
-            label = f"{json.loads(model)}/{json.loads(method)}"
-            if numeric:
-                ax.errorbar([json.loads(x) for x in xs], [st[0] for st in stats], yerr=yerr,
-                            marker="o", capsize=3, label=label)
-            else:
-                pos = [values.index(x) + (gi - (len(groups) - 1) / 2) * width for x in xs]
-                ax.bar(pos, [st[0] for st in stats], width, yerr=yerr, capsize=3, label=label)
+        _by_category(ax, records, values, lambda r, k=key: json.dumps(r["axes"].get(k)),
+                     numeric)
         if not numeric:
             ax.set_xticks(range(len(values)), [str(json.loads(v)) for v in values])
         elif "noise" in key or "stiffness" in key:
@@ -156,17 +162,7 @@ def _plots(records, out: Path) -> list[tuple[str, str]]:
     variants = sorted({r.get("variant") or "" for r in records})
     if len(variants) > 1:
         fig, ax = plt.subplots(figsize=(8, 4))
-        groups = sorted(_group(records, ["model", "method"]).items())
-        width = 0.8 / max(len(groups), 1)
-        for gi, ((model, method), recs) in enumerate(groups):
-            by = defaultdict(list)
-            for r in recs:
-                by[r.get("variant") or ""].append(r.get("heldout_rms_um"))
-            stats = [_ci(by[v]) for v in variants]
-            ax.bar([i + (gi - (len(groups) - 1) / 2) * width for i in range(len(variants))],
-                   [st[0] for st in stats], width,
-                   yerr=[0 if not math.isfinite(st[2]) else st[2] for st in stats], capsize=3,
-                   label=f"{json.loads(model)}/{json.loads(method)}")
+        _by_category(ax, records, variants, lambda r: r.get("variant") or "", False)
         ax.set_xticks(range(len(variants)), variants)
         ax.set(ylabel="held-out RMS [µm]", yscale="log",
                title="Accuracy per variant (mean, 95 % CI over seeds)")
