@@ -39,4 +39,27 @@ def calibrate(problem: Problem, method: str = "lm", u0=None, *, seed: int | None
         raise ArmcalError(
             f"unknown method {method!r}; expected one of: {', '.join(sorted(METHODS))}"
         ) from None
+    check_informative(problem, u0)
     return fn(problem, u0, seed=seed, callback=callback, **options)
+
+
+def check_informative(problem: Problem, u0=None) -> int:
+    """Rank of the column-scaled Jacobian at the start; RankDeficientError when the touches
+    determine nothing about the arm (rank no larger than the artifact unknowns)."""
+    import numpy as np
+
+    from .errors import RankDeficientError
+    from .result import scaled_svd
+
+    u = problem.initial() if u0 is None else np.asarray(u0, dtype=float)
+    if u.shape != (problem.n_unknowns,):
+        return -1  # the backend reports the bad start vector
+    _, J = problem.jacobian(u)
+    rank = int(scaled_svd(problem, J)[3].sum())
+    artifact_unknowns = problem.n_unknowns - problem.n_free
+    if rank <= artifact_unknowns:
+        raise RankDeficientError(
+            f"{problem.data.source}: the touches determine no kinematic parameter (rank "
+            f"{rank} of {problem.n_unknowns} unknowns, {artifact_unknowns} of them artifact "
+            "centres/points/radius); probe more placements or more of each sphere")
+    return rank

@@ -79,6 +79,7 @@ class Problem:
                 if n < least:
                     raise RankDeficientError(f"{data.source}: label {lab!r} has {n} touches; "
                                              f"{what} needs at least {least}")
+        self._check_spread(labels)
         self.sphere_rows = np.flatnonzero(np.isin(labels, self.sphere_labels))
         self.point_rows = np.flatnonzero(np.isin(labels, self.point_labels))
         sidx = {lab: i for i, lab in enumerate(self.sphere_labels)}
@@ -107,6 +108,20 @@ class Problem:
         if joint_sigma is not None:
             self.weights = 1.0 / self._residual_sigma(np.asarray(joint_sigma, float),
                                                       length_sigma)
+
+    def _check_spread(self, labels) -> None:
+        """Reject sphere labels whose touches (at the nominal) barely differ: no sphere fits."""
+        tips = self.model.tips(self.nominal, self.data.joints)
+        for lab in self.sphere_labels:
+            pts = tips[labels == lab]
+            spread = np.linalg.svd(pts - pts.mean(0), compute_uv=False)[:2] / np.sqrt(len(pts))
+            r = self.artifacts.spheres[lab]
+            if spread[1] < 0.02 * r:
+                raise RankDeficientError(
+                    f"{self.data.source}: the touches on label {lab!r} span only "
+                    f"{spread[1] * 1e6:.2f} um across (sphere radius {r * 1e3:.4g} mm): they "
+                    "are (nearly) the same point or on one line; probe the sphere around its cap"
+                )
 
     # ------------------------------------------------------------------ unknowns
     @property

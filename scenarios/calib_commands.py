@@ -176,6 +176,11 @@ def cmd_calibrate(args) -> int:
               f"({res.status}, {res.iterations} iterations, "
               f"{time.perf_counter() - started:.2f} s); rank {res.rank}/{res.n_unknowns}"
               f" -> {args.out}", file=sys.stderr)
+        if res.rank < res.n_unknowns:
+            print(f"armcal calibrate: note: {res.n_unknowns - res.rank} direction(s) of the "
+                  "unknowns are not identifiable from these touches; they stay at the start "
+                  "values (minimum-norm solution). `armcal identify` lists them.",
+                  file=sys.stderr)
     return 0
 
 

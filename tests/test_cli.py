@@ -123,6 +123,7 @@ GOOD_HEADER = "artifact,d0_mm,theta1_rad,theta2_rad,theta3_rad\n"
     (GOOD_HEADER + "S,1,2,nan,4\n", "row 2, field theta2_rad: expected a finite number"),
     (GOOD_HEADER + "S,1,2\n", "row 2: 3 fields, expected 5"),
     (GOOD_HEADER + "S,1,0.1,0.2,0.3\nS,2,0.1,0.2,0.3\n", "label 'S' has 2 touches"),
+    (GOOD_HEADER + "S,1,0.1,0.2,0.3\n" * 8, "they are (nearly) the same point"),
     ("", "empty file"),
     (GOOD_HEADER, "no data rows"),
 ])

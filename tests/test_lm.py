@@ -159,3 +159,14 @@ def test_other_models_calibrate_rpy_truth(model, exact_set, heldout_joints):
         assert held > 1e-6
     else:
         assert held < 1e-8
+
+
+def test_data_that_determine_no_parameter_are_refused(exact_set):
+    """Only beta_3 free: its column is zero (the stylus lies on its axis) -> exit 2 path."""
+    from calib.errors import RankDeficientError
+
+    m = get_model("rpy")
+    free = np.zeros(m.n_params, bool)
+    free[m.index("beta_3")] = True
+    with pytest.raises(RankDeficientError, match="determine no kinematic parameter"):
+        calibrate(_problem(exact_set, free=free), "lm")
