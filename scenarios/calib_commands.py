@@ -178,8 +178,9 @@ def cmd_calibrate(args) -> int:
               f" -> {args.out}", file=sys.stderr)
         if res.rank < res.n_unknowns:
             print(f"armcal calibrate: note: {res.n_unknowns - res.rank} direction(s) of the "
-                  "unknowns are not identifiable from these touches; they stay at the start "
-                  "values (minimum-norm solution). `armcal identify` lists them.",
+                  "unknowns are not identifiable from these touches: the data do not "
+                  "determine the parameters along them (LM leaves them at the start values). "
+                  "`armcal identify` lists them.",
                   file=sys.stderr)
     return 0
 
