@@ -170,3 +170,18 @@ def test_data_that_determine_no_parameter_are_refused(exact_set):
     free[m.index("beta_3")] = True
     with pytest.raises(RankDeficientError, match="determine no kinematic parameter"):
         calibrate(_problem(exact_set, free=free), "lm")
+
+
+def test_noise_model_weights_follow_the_joint_jacobian(noisy_set, heldout_joints):
+    """Weights 1/sigma_i from encoder noise through dP/dq: vary per touch, still recover."""
+    from scenarios.synthetic import ARCSEC
+
+    js = np.array([1e-6, ARCSEC, ARCSEC, ARCSEC])
+    p = _problem(noisy_set, joint_sigma=js)
+    sigma = 1.0 / p.weights[: len(p.sphere_rows)]
+    assert 0.2e-6 < sigma.min() < sigma.max() < 5e-6 and sigma.max() > 1.3 * sigma.min()
+    res = calibrate(p, "lm")
+    # whitened residuals: their RMS is about one when the noise model is right
+    r = res.residuals[: len(p.sphere_rows)] * p.weights[: len(p.sphere_rows)]
+    assert 0.5 < np.sqrt(np.mean(r**2)) < 2.0
+    assert _heldout_rms("rpy", res.params, noisy_set.true_params, heldout_joints) < 5e-6
