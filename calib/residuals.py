@@ -106,7 +106,7 @@ class Problem:
             )
         self.weights = np.ones(self.n_residuals)
         if joint_sigma is not None:
-            self.weights = 1.0 / self._residual_sigma(np.asarray(joint_sigma, float),
+            self.weights = 1.0 / self.residual_sigma(np.asarray(joint_sigma, float),
                                                       length_sigma)
 
     def _check_spread(self, labels) -> None:
@@ -213,6 +213,10 @@ class Problem:
             J[prow, pcol] = -1.0
         return r, J
 
+    def raw_residuals(self, u) -> np.ndarray:
+        """Unweighted residuals (m,) [m], in the order of the module docstring."""
+        return self._raw(u, False)[0]
+
     def residuals(self, u) -> np.ndarray:
         """Weighted residuals (m,)."""
         return self._raw(u, False)[0] * self.weights
@@ -227,10 +231,10 @@ class Problem:
         ns = len(self.sphere_rows)
         if ns == 0:
             return float("nan")
-        r = self._raw(u, False)[0][:ns]
+        r = self.raw_residuals(u)[:ns]
         return float(np.sqrt(np.mean(r**2)))
 
-    def _residual_sigma(self, joint_sigma, length_sigma) -> np.ndarray:
+    def residual_sigma(self, joint_sigma, length_sigma) -> np.ndarray:
         """Standard deviation of each residual from encoder noise (through dP/dq)."""
         u = self.initial()
         params, centres, points, _ = self.split(u)

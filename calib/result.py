@@ -88,7 +88,7 @@ def finish(problem: Problem, u: np.ndarray, *, method: str, status: str, message
            with_covariance: bool = True, extra: dict | None = None) -> CalibrationResult:
     """Build the result: split unknowns, residuals, f, covariance, rank."""
     params, centres, points, radii = problem.split(u)
-    raw = problem._raw(u, False)[0]
+    raw = problem.raw_residuals(u)
     cov, rank = covariance(problem, u) if with_covariance else (None, -1)
     return CalibrationResult(
         method=method,
@@ -117,5 +117,5 @@ def objective(problem: Problem, u: np.ndarray) -> float:
     """The paper's f [m] (RMS sphere residual); RMS of all residuals if no sphere was touched."""
     if len(problem.sphere_rows):
         return problem.sphere_rms(u)
-    r = problem._raw(u, False)[0]
+    r = problem.raw_residuals(u)
     return float(np.sqrt(np.mean(r**2)))

@@ -250,7 +250,7 @@ def score_case(case: Case, dataset_path: str) -> dict:
     }
     js = _joint_sigma(ds.scenario)
     if np.any(js > 0):
-        sig = problem._residual_sigma(js, 1e-6)[: len(problem.sphere_rows)]
+        sig = problem.residual_sigma(js, 1e-6)[: len(problem.sphere_rows)]
         sigma = float(np.sqrt(np.mean(sig**2))) if len(sig) else None
         if sigma:
             floor = analyse(problem, res.u, touch_sigma=sigma, eval_joints=q_h).floor_um

@@ -220,10 +220,10 @@ def test_population_objective_equals_problem_residuals():
         x = nominal[p.free] + 1e-4 * rng.normal(size=(5, p.n_free))
         f, U = obj.solve(x)
         for fi, u in zip(f, U, strict=True):
-            r = p._raw(u, False)[0]
+            r = p.raw_residuals(u)
             assert abs(fi - np.sqrt(np.mean(r**2))) < 1e-15
             start = p.initial(p.split(u)[0])
-            r0 = p._raw(start, False)[0]  # geometry.fit_sphere centres are not better
+            r0 = p.raw_residuals(start)  # geometry.fit_sphere centres are not better
             assert np.sum(r[: len(p.sphere_rows)] ** 2) <= np.sum(
                 r0[: len(p.sphere_rows)] ** 2) * (1 + 1e-9) + 1e-24
 
