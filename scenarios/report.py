@@ -18,8 +18,11 @@ from .runner import read_results
 TABLE = (
     ("heldout_rms_um", "held-out RMS [µm]", "{:.2f}"),
     ("heldout_max_um", "held-out max [µm]", "{:.2f}"),
+    ("uncalibrated_rms_um", "uncalibrated [µm]", "{:.1f}"),
     ("train_rms_um", "f (train) [µm]", "{:.2f}"),
+    ("floor_um", "CR floor [µm]", "{:.2f}"),
     ("floor_ratio", "held-out / CR floor", "{:.2f}"),
+    ("param_error_id", "param. error, identifiable [mrad·mm]", "{:.4f}"),
     ("iso_psize_um", "PSize [µm]", "{:+.2f}"),
     ("iso_pform_um", "PForm [µm]", "{:.2f}"),
     ("iso_ldia_um", "LDia [µm]", "{:.2f}"),
