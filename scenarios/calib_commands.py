@@ -56,6 +56,14 @@ def read_probes(path: str) -> ProbeData:
 
 
 def artifact_set(args, data: ProbeData) -> ArtifactSet:
+    if args.sphere_radius_mm is None and args.artifacts is None and \
+            str(args.probes).lower().endswith(".mcap"):
+        from calib.artifacts import artifacts_from_dict
+        from sim.dataset import read_dataset
+
+        # a simulated dataset knows what was probed
+        return artifacts_from_dict(read_dataset(args.probes).truth["artifacts_input"],
+                                   f"{args.probes}: truth artifacts", args.fit_radius)
     if (args.sphere_radius_mm is None) == (args.artifacts is None):
         raise ArmcalError("give exactly one of --sphere-radius-mm R or --artifacts ARTIFACTS.json")
     if args.artifacts is not None:
@@ -176,6 +184,11 @@ def cmd_calibrate(args) -> int:
               f"({res.status}, {res.iterations} iterations, "
               f"{time.perf_counter() - started:.2f} s); rank {res.rank}/{res.n_unknowns}"
               f" -> {args.out}", file=sys.stderr)
+        if problem.model.name == "dh" and res.status == "max_iterations":
+            print("armcal calibrate: note: DH is singular where consecutive axes are parallel "
+                  "(joints 1-2 of this arm; the column and joint 1 are coaxial): a small tilt "
+                  "needs a huge d, so the fit crawls. `--model mdh` (Hayati) or `rpy` do not "
+                  "have this problem.", file=sys.stderr)
         if res.rank < res.n_unknowns:
             print(f"armcal calibrate: note: {res.n_unknowns - res.rank} direction(s) of the "
                   "unknowns are not identifiable from these touches: the data do not "

@@ -22,7 +22,7 @@ TABLE = (
     ("train_rms_um", "f (train) [µm]", "{:.2f}"),
     ("floor_um", "CR floor [µm]", "{:.2f}"),
     ("floor_ratio", "held-out / CR floor", "{:.2f}"),
-    ("param_error_id", "param. error, identifiable [mrad·mm]", "{:.4f}"),
+    ("param_error_id", "param. error, identifiable [mrad, mm]", "{:.4f}"),
     ("iso_psize_um", "PSize [µm]", "{:+.2f}"),
     ("iso_pform_um", "PForm [µm]", "{:.2f}"),
     ("iso_ldia_um", "LDia [µm]", "{:.2f}"),

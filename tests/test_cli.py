@@ -212,6 +212,10 @@ def test_simulate_export_calibrate_iso_through_the_cli(tmp_path, capsys):
                             "--out", cal, "--quiet"], capsys)
         assert code == 0, err
     c = read_calibration(cal)
+    # an MCAP dataset knows its artifacts: no --artifacts needed, same result
+    cal2 = tmp_path / "cal2.json"
+    assert run(["calibrate", mcap, "--model", "rpy", "--out", cal2, "--quiet"], capsys)[0] == 0
+    np.testing.assert_array_equal(read_calibration(cal2).params, c.params)
     arm = TrueArm(build_world(load_scenario("rigid"), 3))
     q = arm.random_joints(50, np.random.default_rng(0))
     err = aligned_errors(c.model.tips(c.params, q), arm.tip(q))
