@@ -13,7 +13,7 @@ from scenarios.suite import suite_from_dict
 BENCH_SUITE = {
     "name": "bench",
     "base": "multi-sphere",
-    "seeds": list(range(1, 11)),
+    "seeds": list(range(1, 21)),
     "models": ["rpy", "rpy+", "dh"],
     "methods": ["lm"],
     "calibrate": {"max_iterations": 50},
@@ -27,7 +27,7 @@ def run() -> dict:
     tmp = Path(tempfile.mkdtemp(prefix="armcal-bench-"))
     # start the (process-wide) forkserver first, so neither timing pays for it alone
     ex = LocalExecutor(1)
-    list(ex.map_unordered(pin_threads, [()]))
+    ex.submit(pin_threads).result()
     ex.close()
     try:
         for workers in (1, 2):

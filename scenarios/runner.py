@@ -3,7 +3,8 @@
 Two phases, each spread over worker processes (a local process pool, or dask.distributed):
 1. datasets: every (scenario, seed) the missing cases need and ``DIR/datasets`` lacks is
    simulated once and written atomically as MCAP;
-2. cases: calibrate and score. The parent appends one JSON line per finished case to
+2. cases: calibrate and score, each submitted as soon as its dataset exists (the phases
+   overlap, so the workers stay busy). The parent appends one JSON line per finished case to
    ``DIR/results.jsonl`` (one write, flushed and fsynced), so a killed run loses at most the
    cases in flight; ``--resume`` ignores a torn last line and runs only what is missing.
 
@@ -95,12 +96,15 @@ class LocalExecutor:
         self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                         initializer=pin_threads)
 
-    def map_unordered(self, fn: Callable, argsets: list[tuple]):
-        from concurrent.futures import as_completed
+    def submit(self, fn: Callable, *args):
+        return self.pool.submit(fn, *args)
 
-        futs = [self.pool.submit(fn, *a) for a in argsets]
-        for f in as_completed(futs):
-            yield f.result()
+    @staticmethod
+    def wait_first(pending: set):
+        """(done, still pending) once at least one future of ``pending`` has finished."""
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        return wait(pending, return_when=FIRST_COMPLETED)
 
     def close(self):
         self.pool.shutdown(wait=True, cancel_futures=True)
@@ -127,12 +131,15 @@ class DaskExecutor:
                                         processes=True, dashboard_address=None)
             self.client = Client(self.cluster)
 
-    def map_unordered(self, fn: Callable, argsets: list[tuple]):
-        from dask.distributed import as_completed
+    def submit(self, fn: Callable, *args):
+        return self.client.submit(fn, *args, pure=False)
 
-        futs = [self.client.submit(fn, *a, pure=False) for a in argsets]
-        for f in as_completed(futs):
-            yield f.result()
+    @staticmethod
+    def wait_first(pending: set):
+        from dask.distributed import wait
+
+        done, not_done = wait(list(pending), return_when="FIRST_COMPLETED")
+        return set(done), set(not_done)
 
     def close(self):
         self.client.close()
@@ -178,6 +185,57 @@ class ResultsFile:
 
 
 # -------------------------------------------------------------------------------- run
+def _run_pipelined(ex, todo: list[Case], datasets: Path, results: ResultsFile,
+                   progress: bool) -> int:
+    """Simulate missing datasets and run cases on ``ex``; a dataset's cases are submitted as
+    soon as it is written (no barrier between the phases). Returns the number failed."""
+    from tqdm import tqdm
+
+    by_key: dict[str, list[Case]] = {}
+    for c in todo:
+        by_key.setdefault(c.dataset_key, []).append(c)
+    bar = tqdm(total=len(todo), desc="cases", unit="case", file=sys.stderr,
+               disable=not progress, dynamic_ncols=True)
+    pending: dict = {}  # future -> ("sim", key) | ("case", None)
+
+    def submit_cases(key):
+        for c in by_key[key]:
+            f = ex.submit(case_task, c.to_dict(), str(datasets / f"{key}.mcap"))
+            pending[f] = ("case", None)
+
+    for key, cases in by_key.items():
+        if (datasets / f"{key}.mcap").exists():
+            submit_cases(key)
+        else:
+            c = cases[0]
+            f = ex.submit(simulate_task, key, c.scenario, c.seed,
+                          str(datasets / f"{key}.mcap"), c.score["heldout"],
+                          bool(c.score.get("iso", True)))
+            pending[f] = ("sim", key)
+    n_failed = 0
+    while pending:
+        done, _ = ex.wait_first(set(pending))
+        for f in done:
+            kind, key = pending.pop(f)
+            r = f.result()
+            if kind == "case":
+                results.append(r)
+                n_failed += r["status"] != "ok"
+                bar.update(1)
+            elif r["ok"]:
+                submit_cases(key)
+            else:
+                for c in by_key[key]:
+                    results.append({"case_id": c.case_id, "dataset_key": key, "seed": c.seed,
+                                    "model": c.model, "method": c.method,
+                                    "variant": c.variant, "axes": c.axes, "status": "failed",
+                                    "error": f"simulation: {r['error']}"})
+                    n_failed += 1
+                    bar.update(1)
+    bar.close()
+    return n_failed
+
+
 def run_suite(suite: Suite, out_dir: str | Path, workers: int = 1, executor: str = "local",
               scheduler: str | None = None, resume: bool = False,
               progress: bool = True) -> dict:
@@ -206,48 +264,14 @@ def run_suite(suite: Suite, out_dir: str | Path, workers: int = 1, executor: str
     todo = [c for c in suite.cases if c.case_id not in done]
     for v in THREAD_VARS[:3]:
         os.environ[v] = "1"  # inherited by every worker process
-    from tqdm import tqdm
 
     ex = (DaskExecutor(workers, scheduler) if executor == "dask"
           else LocalExecutor(workers) if executor == "local" else None)
     if ex is None:
         raise ArmcalError(f"--executor: expected local or dask, got {executor!r}")
     results = ResultsFile(rpath)
-    n_failed = 0
     try:
-        needed = {c.dataset_key: (c.scenario, c.seed, c.score) for c in todo}
-        missing = {k: v for k, v in needed.items()
-                   if not (out / "datasets" / f"{k}.mcap").exists()}
-        sim_errors = {}
-        if missing:
-            bar = tqdm(total=len(missing), desc="simulate", unit="dataset", file=sys.stderr,
-                       disable=not progress, dynamic_ncols=True)
-            args = [(k, sc, seed, str(out / "datasets" / f"{k}.mcap"), score["heldout"],
-                     bool(score.get("iso", True)))
-                    for k, (sc, seed, score) in sorted(missing.items())]
-            for r in ex.map_unordered(simulate_task, args):
-                if not r["ok"]:
-                    sim_errors[r["key"]] = r["error"]
-                bar.update(1)
-            bar.close()
-        bar = tqdm(total=len(todo), desc="cases", unit="case", file=sys.stderr,
-                   disable=not progress, dynamic_ncols=True)
-        runnable = []
-        for c in todo:
-            if c.dataset_key in sim_errors:
-                results.append({"case_id": c.case_id, "dataset_key": c.dataset_key,
-                                "seed": c.seed, "model": c.model, "method": c.method,
-                                "variant": c.variant, "axes": c.axes, "status": "failed",
-                                "error": f"simulation: {sim_errors[c.dataset_key]}"})
-                n_failed += 1
-                bar.update(1)
-            else:
-                runnable.append((c.to_dict(), str(out / "datasets" / f"{c.dataset_key}.mcap")))
-        for r in ex.map_unordered(case_task, runnable):
-            results.append(r)
-            n_failed += r["status"] != "ok"
-            bar.update(1)
-        bar.close()
+        n_failed = _run_pipelined(ex, todo, out / "datasets", results, progress)
     finally:
         results.close()
         ex.close()
