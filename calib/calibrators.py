@@ -22,11 +22,9 @@ def register(name: str, fn: Callable[..., CalibrationResult]) -> None:
 
 
 def _load_optional_backends() -> None:
-    try:  # population methods live in their own module (paper GAs, CMA-ES, DE, hybrids)
-        from . import evolution  # noqa: F401
-    except ImportError as e:  # pragma: no cover - only when the module is absent
-        if "evolution" not in str(e):
-            raise
+    """Register the population methods (paper GAs, CMA-ES, DE, hybrids) on first use; they
+    live in their own module so that LM alone does not import cma."""
+    from . import evolution  # noqa: F401
 
 
 def calibrate(problem: Problem, method: str = "lm", u0=None, *, seed: int | None = None,

@@ -76,7 +76,6 @@ class ProbeData:
     labels: np.ndarray
     joints: np.ndarray
     source: str = "<memory>"
-    extra: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self):
         j = np.asarray(self.joints, dtype=float)
@@ -162,12 +161,6 @@ def read_probe_csv(path: str | os.PathLike) -> ProbeData:
     return ProbeData(np.array(labels, dtype=object), vals * JOINT_FACTORS, str(path))
 
 
-def read_joints_csv(path: str | os.PathLike) -> np.ndarray:
-    """Joints CSV ``d0_mm,theta1_rad,theta2_rad,theta3_rad`` -> (N, 4) SI."""
-    _, vals = _read_table(path, JOINT_COLUMNS, JOINT_COLUMNS)
-    return vals * JOINT_FACTORS
-
-
 def probe_csv_text(data: ProbeData, extra_columns: dict[str, np.ndarray] | None = None) -> str:
     """Probe CSV text (17 significant digits); ``extra_columns`` are appended as-is."""
     extra_columns = extra_columns or {}
@@ -185,12 +178,30 @@ def write_probe_csv(path, data: ProbeData, extra_columns=None) -> None:
     atomic_write_text(path, probe_csv_text(data, extra_columns))
 
 
-def write_joints_csv(path, joints: np.ndarray) -> None:
+TRUE_TIP_COLUMNS = ("true_x_mm", "true_y_mm", "true_z_mm")
+
+
+def read_joints_csv(path: str | os.PathLike, true_tips: bool = False):
+    """Joints CSV ``d0_mm,theta1_rad,theta2_rad,theta3_rad`` -> (N, 4) SI.
+
+    With ``true_tips``, the file must also have ``true_x_mm,true_y_mm,true_z_mm`` (a held-out
+    set with known probe centres) and (joints, tips (N, 3) [m]) is returned.
+    """
+    if not true_tips:
+        return _read_table(path, JOINT_COLUMNS, JOINT_COLUMNS)[1] * JOINT_FACTORS
+    cols = (*JOINT_COLUMNS, *TRUE_TIP_COLUMNS)
+    vals = _read_table(path, cols, cols)[1]
+    return vals[:, :4] * JOINT_FACTORS, vals[:, 4:] * 1e-3
+
+
+def write_joints_csv(path, joints: np.ndarray, true_tips: np.ndarray | None = None) -> None:
+    """Joints CSV (17 significant digits); ``true_tips`` (N, 3) [m] adds true_*_mm columns."""
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
-    w.writerow(JOINT_COLUMNS)
-    for row in np.asarray(joints) / JOINT_FACTORS:
-        w.writerow([fmt(v) for v in row])
+    w.writerow(JOINT_COLUMNS + (TRUE_TIP_COLUMNS if true_tips is not None else ()))
+    for i, row in enumerate(np.asarray(joints) / JOINT_FACTORS):
+        extra = [] if true_tips is None else [fmt(v * 1e3) for v in true_tips[i]]
+        w.writerow([fmt(v) for v in row] + extra)
     atomic_write_text(path, out.getvalue())
 
 

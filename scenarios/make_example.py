@@ -10,14 +10,12 @@ with their true tips, for held-out checks).
 
 from __future__ import annotations
 
-import csv
-import io
 from pathlib import Path
 
 import numpy as np
 
 from calib import get_model
-from calib.io import Calibration, atomic_write_text, dumps, fmt, write_probe_csv
+from calib.io import Calibration, atomic_write_text, dumps, write_joints_csv, write_probe_csv
 from models import joint_ranges, nominal_parameters
 
 from .synthetic import DEFAULT_CENTRES, perturb, sphere_touches
@@ -46,15 +44,7 @@ def make(out: Path = DATA, seed: int = SEED) -> None:
     atomic_write_text(out / "example_truth.json", dumps(d))
     jr = joint_ranges()
     q = rng.uniform(jr[:, 0], jr[:, 1], size=(200, 4))
-    tips = model.tips(truth, q) * 1e3
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["d0_mm", "theta1_rad", "theta2_rad", "theta3_rad",
-                "true_x_mm", "true_y_mm", "true_z_mm"])
-    for qi, ti in zip(q, tips, strict=True):
-        w.writerow([fmt(qi[0] * 1e3), *(fmt(v) for v in qi[1:]), *(fmt(v) for v in ti)])
-    atomic_write_text(out / "example_heldout.csv", buf.getvalue())
-
+    write_joints_csv(out / "example_heldout.csv", q, model.tips(truth, q))
 
 if __name__ == "__main__":
     make()

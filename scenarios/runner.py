@@ -61,12 +61,17 @@ def simulate_task(key: str, scenario: dict, seed: int, path: str, heldout: int,
                 "seconds": time.perf_counter() - t}
 
 
+def case_head(case: dict) -> dict:
+    """The identifying fields every result line starts with."""
+    return {k: case[k] for k in ("case_id", "dataset_key", "seed", "model", "method",
+                                 "variant", "axes")}
+
+
 def case_task(case: dict, dataset_path: str) -> dict:
     """Calibrate and score one case. Never raises: failures become status 'failed'."""
     pin_threads()
     t = time.perf_counter()
-    head = {k: case[k] for k in ("case_id", "dataset_key", "seed", "model", "method",
-                                 "variant", "axes")}
+    head = case_head(case)
     try:
         from .scoring import score_case
 
@@ -226,9 +231,7 @@ def _run_pipelined(ex, todo: list[Case], datasets: Path, results: ResultsFile,
                 submit_cases(key)
             else:
                 for c in by_key[key]:
-                    results.append({"case_id": c.case_id, "dataset_key": key, "seed": c.seed,
-                                    "model": c.model, "method": c.method,
-                                    "variant": c.variant, "axes": c.axes, "status": "failed",
+                    results.append({**case_head(c.to_dict()), "status": "failed",
                                     "error": f"simulation: {r['error']}"})
                     n_failed += 1
                     bar.update(1)

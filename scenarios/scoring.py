@@ -23,8 +23,6 @@ calibrator's ``iterations``, ``evaluations``, ``calib_status``, ``rank``, ``hist
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import time
 
@@ -35,7 +33,15 @@ from calib.artifacts import artifacts_from_dict, read_artifacts
 from calib.calibrators import calibrate
 from calib.geometry import aligned_errors
 from calib.identify import analyse
-from calib.io import ProbeData, atomic_write_text, dumps, fmt, read_probe_csv, write_probe_csv
+from calib.io import (
+    ProbeData,
+    atomic_write_text,
+    dumps,
+    read_joints_csv,
+    read_probe_csv,
+    write_joints_csv,
+    write_probe_csv,
+)
 from calib.parameters import from_file, select
 from calib.residuals import Problem
 from models import nominal_parameters
@@ -82,8 +88,6 @@ ISO_GROUPS = {
            ([300.0, 200.0, 150.0], [0.0, 0.6, 0.8])])},
 }
 
-HELDOUT_COLUMNS = ("d0_mm", "theta1_rad", "theta2_rad", "theta3_rad",
-                   "true_x_mm", "true_y_mm", "true_z_mm")
 
 
 def iso_touches(scenario: dict, seed: int):
@@ -131,25 +135,14 @@ def prepare_dataset(scenario: dict, seed: int, base: str, heldout: int = 300,
     q_true = arm.random_joints(heldout, rng)
     measured = res.world.encoders.read(q_true, None)
     tips = arm.tip(q_true)
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(HELDOUT_COLUMNS)
-    for qm, t in zip(measured, tips, strict=True):
-        w.writerow([fmt(qm[0] * 1e3), *(fmt(v) for v in qm[1:]), *(fmt(v * 1e3) for v in t)])
     if iso:
         data, arts, errors = iso_touches(scenario, seed)
         write_probe_csv(base + ".iso.csv", data)
         atomic_write_text(base + ".iso-artifacts.json", dumps(arts))
         if errors:
             atomic_write_text(base + ".iso-errors.json", dumps(errors))
-    atomic_write_text(base + ".heldout.csv", buf.getvalue())
+    write_joints_csv(base + ".heldout.csv", measured, tips)
     write_dataset(base + ".mcap", res)  # last: its presence marks the dataset complete
-
-
-def read_heldout(path: str):
-    with open(path, newline="") as f:
-        rows = np.array([[float(r[c]) for c in HELDOUT_COLUMNS] for r in csv.DictReader(f)])
-    return rows[:, :4] * np.array([1e-3, 1, 1, 1]), rows[:, 4:] * 1e-3
 
 
 def _downsample(history, n=60):
@@ -231,7 +224,7 @@ def score_case(case: Case, dataset_path: str) -> dict:
     t = time.perf_counter()
     res = calibrate(problem, case.method, seed=case.seed, **options)
     calib_seconds = time.perf_counter() - t
-    q_h, true_h = read_heldout(base + ".heldout.csv")
+    q_h, true_h = read_joints_csv(base + ".heldout.csv", true_tips=True)
     err = aligned_errors(model.tips(res.params, q_h), true_h)
     err0 = aligned_errors(model.tips(x0, q_h), true_h)
     out = {
