@@ -24,6 +24,7 @@ class Material:
     shear_modulus: float  # [Pa]
     density: float  # [kg/m^3]
     rgba: tuple[float, float, float, float]
+    expansion: float | None = None  # linear thermal expansion [1/K] (None: not given)
 
 
 @dataclass(frozen=True)
@@ -71,6 +72,11 @@ class ArmData:
     column_diameter: float
     column_z: tuple[float, float]  # base and top height of the column [m]
 
+    @property
+    def joint_kinds(self) -> tuple[str, ...]:
+        """Kind of each joint in chain order: the column's slide d0, then theta1..3."""
+        return ("prismatic", "revolute", "revolute", "revolute")
+
 
 def _path(name: str | Path) -> Path:
     p = Path(name)
@@ -97,6 +103,7 @@ def load_arm(name: str = "paper_arm") -> ArmData:
                 v["shear_modulus_gpa"] * 1e9,
                 v["density_kg_m3"],
                 tuple(v.get("rgba", (0.5, 0.5, 0.5, 1.0))),
+                (v["expansion_ppm_per_k"] * 1e-6 if "expansion_ppm_per_k" in v else None),
             )
             for k, v in d["materials"].items()
         }

@@ -15,6 +15,15 @@ about axes normal to the link (stiffness 2EI/L), optionally a torsion hinge (GJ/
 slide (EA/L) at the first station. This lumped beam reproduces Euler-Bernoulli tip deflection
 and slope exactly for end loads. Masses and inertias come from trimesh tube meshes plus
 lumped joint housings. Contacts are disabled: touches are computed geometrically by ``sim``.
+
+Optional errors no calibration model has (:class:`MountSpec`, :class:`StylusSpec`): a
+compliant mount -- body ``column`` between the world and the carriage with two hinges
+(``mount_tilt_x``, ``mount_tilt_y``) about the world's horizontal axes at the pivot, so the
+column tilts under the moment of everything it carries -- and a bending stylus -- body
+``stylus`` at a third of the stylus from its root with two hinges normal to it of stiffness
+4EI/(3L), which reproduces the Euler-Bernoulli cantilever's tip deflection P L^3/(3EI) and
+slope P L^2/(2EI) exactly for a load at the ball. :func:`length_links` says which link's
+length every body offset belongs to (thermal expansion).
 """
 
 from __future__ import annotations
@@ -37,6 +46,41 @@ class ProbeSpec:
     ball_radius: float  # [m]
     stylus_length: float  # [m], part of link 3 next to the ball
     stylus_radius: float  # [m]
+
+
+@dataclass(frozen=True)
+class MountSpec:
+    """Rotational stiffness [N m/rad] of the column's mount about world x and y at height
+    ``pivot_z`` [m]."""
+
+    stiffness: tuple[float, float]
+    pivot_z: float
+
+
+@dataclass(frozen=True)
+class StylusSpec:
+    """A bending stylus: Young's modulus [Pa] of its solid round stem (length and radius are
+    the ProbeSpec's)."""
+
+    youngs_modulus: float
+
+    def second_moment(self, probe: ProbeSpec) -> float:
+        """I = pi d^4 / 64 [m^4] of the stem."""
+        return np.pi / 4 * probe.stylus_radius**4
+
+    def stiffness(self, probe: ProbeSpec) -> float:
+        """Hinge stiffness 4EI/(3L) [N m/rad] (module docstring)."""
+        return 4 * self.youngs_modulus * self.second_moment(probe) / (3 * probe.stylus_length)
+
+    def tip_compliance(self, probe: ProbeSpec) -> float:
+        """Euler-Bernoulli tip deflection per lateral force at the ball, L^3/(3EI) [m/N]."""
+        return probe.stylus_length**3 / (3 * self.youngs_modulus * self.second_moment(probe))
+
+
+#: mass of the mount's column body (a point at the pivot: no moment of its own) [kg]
+MOUNT_MASS = 0.1
+#: density of the probe ball (ruby) [kg/m^3], the stylus body's mass
+BALL_DENSITY = 3980.0
 
 
 @dataclass(frozen=True)
@@ -104,16 +148,22 @@ def build_arm_spec(
     gravity: float = 9.81,
     layout=None,
     name: str = "armcal_arm",
+    mount: MountSpec | None = None,
+    stylus: StylusSpec | None = None,
 ) -> mujoco.MjSpec:
-    """The arm as an MjSpec: ``geometry`` (true or nominal), optional compliance and artifacts."""
+    """The arm as an MjSpec: ``geometry`` (true or nominal), optional compliance, mount
+    compliance, stylus bending and artifacts."""
     spec = _empty_spec(name, gravity)
     _visual(spec.worldbody, [0, 0, arm.column_z[0]], [0, 0, arm.column_z[1]],
             arm.column_diameter / 2, [0.8, 0.8, 0.82, 1.0], group=2)
-    parent = _add_carriage(spec.worldbody, arm, geometry)
+    base, offset = spec.worldbody, np.zeros(3)
+    if mount is not None:
+        base, offset = _add_mount(spec.worldbody, mount), np.array([0.0, 0.0, mount.pivot_z])
+    parent = _add_carriage(base, arm, geometry, offset)
     attach = (np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))  # where link 1's body sits
     for i in (1, 2, 3):
         parent, attach, u = _add_link(parent, i, arm, geometry, compliance, attach)
-    _add_probe(parent, attach, u, probe)
+    _add_probe(parent, attach, u, probe, stylus)
     if layout is not None:
         add_artifacts(spec, layout)
     return spec
@@ -132,12 +182,24 @@ def _empty_spec(name: str, gravity: float) -> mujoco.MjSpec:
     return spec
 
 
-def _add_carriage(world, arm: ArmData, geometry: TrueGeometry):
+def _add_mount(world, mount: MountSpec):
+    """The column body: hinges about world x and y at the pivot (module docstring)."""
+    body = world.add_body(name="column", pos=[0.0, 0.0, mount.pivot_z])
+    for name, axis, k in (("mount_tilt_x", [1, 0, 0], mount.stiffness[0]),
+                          ("mount_tilt_y", [0, 1, 0], mount.stiffness[1])):
+        _add_spring(body, name, "hinge", axis, k)
+    _set_inertial(body, [point_mass(MOUNT_MASS, 0.05, [0, 0, 0])])
+    return body
+
+
+def _add_carriage(world, arm: ArmData, geometry: TrueGeometry, offset=(0.0, 0.0, 0.0)):
     """The column carriage: frame 0 (R0, R0 d0) with the slide ``d0`` along the true travel
-    direction; its qpos is the true travel (1 + scale) d0."""
+    direction; its qpos is the true travel (1 + scale) d0. ``offset``: where its parent body
+    (the world or the mount's column) sits in the world."""
     f0 = geometry.frame(0)
     r0 = rpy_matrix(*f0[:3])
-    carriage = world.add_body(name="carriage", pos=r0 @ f0[3:], quat=quat(r0))
+    carriage = world.add_body(name="carriage", pos=r0 @ f0[3:] - np.asarray(offset),
+                              quat=quat(r0))
     carriage.add_joint(
         name="d0",
         type=mujoco.mjtJoint.mjJNT_SLIDE,
@@ -202,9 +264,19 @@ def _add_stations(body, i, arm: ArmData, link, length, u, stations, compliance):
     return cur, origin
 
 
-def _add_probe(body, attach, u, probe: ProbeSpec) -> None:
-    """Site ``probe`` at frame 3's origin, the probe ball and the stylus along -u."""
+def _add_probe(body, attach, u, probe: ProbeSpec, stylus: StylusSpec | None = None) -> None:
+    """Site ``probe`` at frame 3's origin, the probe ball and the stylus along -u; with
+    ``stylus``, the ball and site on a bending ``stylus`` body (module docstring)."""
     tip, tip_quat = attach
+    if stylus is not None:
+        hinge = tip - (2.0 / 3.0) * probe.stylus_length * u
+        body = body.add_body(name="stylus", pos=hinge)
+        tip = tip - hinge
+        k = stylus.stiffness(probe)
+        for name, axis in zip(("stylus_bend_a", "stylus_bend_b"), _normals(u), strict=True):
+            _add_spring(body, name, "hinge", axis, k)
+        ball = BALL_DENSITY * 4 / 3 * np.pi * probe.ball_radius**3
+        _set_inertial(body, [point_mass(ball, 2 * probe.ball_radius, tip)])
     body.add_site(name="probe", pos=tip, quat=tip_quat, size=[probe.ball_radius, 0, 0])
     body.add_geom(name="probe_ball", type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=tip,
                   size=[probe.ball_radius, 0, 0], rgba=[0.9, 0.1, 0.1, 1], contype=0,
@@ -228,16 +300,41 @@ def _add_compliance(body, name, u, link, length, scale, first, compliance):
     if first and compliance.axial:
         dofs.append((f"{name}_axial", "slide", u, scale * e * link.area / length))
     for jn, kind, axis, k in dofs:
-        arm_ = k * (10 * TIMESTEP) ** 2  # armature: keeps stepping stable, no static effect
-        body.add_joint(
-            name=jn,
-            type=(mujoco.mjtJoint.mjJNT_HINGE if kind == "hinge" else mujoco.mjtJoint.mjJNT_SLIDE),
-            axis=axis,
-            stiffness=[k, 0.0, 0.0],
-            armature=arm_,
-            damping=[2 * np.sqrt(k * arm_)],
-            group=3,
-        )
+        _add_spring(body, jn, kind, axis, k)
+
+
+def _add_spring(body, name: str, kind: str, axis, k: float) -> None:
+    """A compliance dof: a hinge or slide of stiffness ``k`` (armature and damping keep
+    stepping stable and have no static effect)."""
+    arm_ = k * (10 * TIMESTEP) ** 2
+    body.add_joint(
+        name=name,
+        type=(mujoco.mjtJoint.mjJNT_HINGE if kind == "hinge" else mujoco.mjtJoint.mjJNT_SLIDE),
+        axis=axis,
+        stiffness=[k, 0.0, 0.0],
+        armature=arm_,
+        damping=[2 * np.sqrt(k * arm_)],
+        group=3,
+    )
+
+
+ENCODER_JOINTS = ("d0", "theta1", "theta2", "theta3")
+
+
+def length_links(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """(per body (nbody,), per site (nsite,)) the link whose length carries its offset from
+    its parent body: the link of the parent (the encoder joint that moves it; link 0 for
+    bodies fixed to the world or the mount), so the next link's origin and a link's
+    compliance stations and probe scale with the link they sit on. Entry -1: the world."""
+    owner = np.zeros(model.nbody, dtype=int)
+    for j, name in enumerate(ENCODER_JOINTS):
+        owner[model.jnt_bodyid[model.joint(name).id]] = j
+    for b in range(1, model.nbody):  # parents come before children in MuJoCo's order
+        if not any(model.jnt_bodyid[model.joint(n).id] == b for n in ENCODER_JOINTS):
+            owner[b] = owner[model.body_parentid[b]]
+    bodies = np.array([owner[model.body_parentid[b]] if b else -1 for b in range(model.nbody)])
+    sites = np.array([owner[model.site_bodyid[s]] for s in range(model.nsite)])
+    return bodies, sites
 
 
 def add_artifacts(spec: mujoco.MjSpec, layout) -> None:

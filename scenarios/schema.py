@@ -136,6 +136,93 @@ class PlannerConfig:
     joint_margin_deg: float = _f(2.0, 0.0, 45.0)
 
 
+# ------------------------------------------- errors outside every model's span (docs/simulation.md)
+# Each section is off by default and then left out of ``Scenario.to_dict()`` (so existing
+# scenarios keep their dictionaries, hashes and datasets). Per-joint keys take one value
+# (every joint of that kind) or one per joint in chain order (checked against the arm when the
+# world is built); per-link keys likewise.
+@dataclass(frozen=True)
+class SpectrumConfig:
+    """Encoder graduation *spectrum*: per angle encoder, random harmonics ``min_harmonic`` ..
+    ``max_harmonic`` (two normal quadrature components each) whose standard deviation decays
+    as ``k^-decay``, scaled so that the error curve's expected RMS over a revolution is
+    ``rms_arcsec`` (one value for every revolute joint, or one per revolute joint). Drawn from
+    its own random stream: adding it leaves the other draws unchanged."""
+
+    rms_arcsec: tuple[float, ...] = _f((0.0,), 0.0, 100.0, length=(1, 64))
+    min_harmonic: int = _f(2, 1, 256)
+    max_harmonic: int = _f(32, 1, 256)
+    decay: float = _f(1.0, 0.0, 4.0, doc="amplitude standard deviation ~ k^-decay")
+
+
+@dataclass(frozen=True)
+class BacklashConfig:
+    """Joint hysteresis (play): the encoder reads a shaft coupled to the link through a play of
+    full width ``revolute_arcsec`` (revolute joints) / ``prismatic_um`` (prismatic joints);
+    the reading then depends on the direction from which the joint last approached. The motion
+    into each touch is the previous touch's retract (``approach_mm`` along its normal), the
+    move to the new touch, and its approach (``approach_mm`` along the inward normal)."""
+
+    revolute_arcsec: tuple[float, ...] = _f((0.0,), 0.0, 3600.0, length=(1, 64))
+    prismatic_um: tuple[float, ...] = _f((0.0,), 0.0, 1000.0, length=(1, 64))
+    approach_mm: float = _f(2.0, 0.0, 100.0, doc="approach and retract along the normal")
+
+
+@dataclass(frozen=True)
+class MountConfig:
+    """Column / base compliance: the column (with everything on it) tilts about the two
+    horizontal axes ``pivot_height_mm`` above the column's foot (arm data) with a
+    rotational stiffness ``tilt_stiffness_n_m_per_rad`` (one value: both axes; two: x, y;
+    0 = rigid) under the moment of the arm's weight and the probe force."""
+
+    tilt_stiffness_n_m_per_rad: tuple[float, ...] = _f((0.0,), 0.0, 1e12, length=(1, 2))
+    pivot_height_mm: float = _f(0.0, -5000.0, 5000.0, doc="tilt axes above the column's foot")
+
+
+@dataclass(frozen=True)
+class ThermalConfig:
+    """Temperature: every link expands by ``expansion_ppm_per_k`` x (T - T_ref) along its
+    length (links 0..N: link 0 the base offset and the column's travel scale; empty: each
+    link's material in the arm data and ``column_ppm_per_k`` for link 0; one value: every
+    link). T - T_ref = ``offset_k`` + ``drift_k_per_h`` x (t - t_mean), t the touch's time
+    stamp (``touch_seconds`` per touch, ``placement_seconds`` more per new placement),
+    t_mean the session's mean time stamp. The held-out and ISO points are taken at
+    ``offset_k`` (the session's mean temperature)."""
+
+    enabled: bool = _f(False)
+    expansion_ppm_per_k: tuple[float, ...] = _f((), -50.0, 100.0, length=(0, 65))
+    column_ppm_per_k: float = _f(11.5, -50.0, 100.0, doc="link 0 when not listed (steel)")
+    offset_k: float = _f(0.0, -50.0, 50.0)
+    drift_k_per_h: float = _f(0.0, -50.0, 50.0)
+    touch_seconds: float = _f(5.0, 0.0, 3600.0)
+    placement_seconds: float = _f(60.0, 0.0, 36000.0)
+
+
+@dataclass(frozen=True)
+class BallFormConfig:
+    """Probe-ball form error: the ball's radius varies with the direction in the stylus frame
+    as a sum of real spherical harmonics of the given ``degrees`` (>= 2: degree 0 is the
+    radius, degree 1 a shift of the centre, both geometry) with random coefficients whose
+    expected RMS over the sphere is ``rms_um``."""
+
+    rms_um: float = _f(0.0, 0.0, 100.0)
+    degrees: tuple[int, ...] = _f((2, 3, 4), 2, 12, length=(1, 11))
+
+
+@dataclass(frozen=True)
+class StylusConfig:
+    """Stylus bending: the stylus (``probe.stylus_length_mm``, solid round stem of
+    ``probe.stylus_diameter_mm``) is a cantilever of Young's modulus ``youngs_modulus_gpa``
+    on the probe head; the probing force bends it (tip deflection P L^3 / (3 E I))."""
+
+    bending: bool = _f(False)
+    youngs_modulus_gpa: float = _f(200.0, 1.0, 2000.0)
+
+
+#: the sections above: left out of ``Scenario.to_dict()`` while equal to their defaults
+OPTIONAL_SECTIONS = ("encoder_spectrum", "backlash", "mount", "thermal", "ball_form", "stylus")
+
+
 # ------------------------------------------------------- explicit touch plans (armcal plan)
 @dataclass(frozen=True)
 class TouchConfig:
@@ -219,6 +306,12 @@ class Scenario:
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
     probe: ProbeConfig = field(default_factory=ProbeConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+    encoder_spectrum: SpectrumConfig = field(default_factory=SpectrumConfig)
+    backlash: BacklashConfig = field(default_factory=BacklashConfig)
+    mount: MountConfig = field(default_factory=MountConfig)
+    thermal: ThermalConfig = field(default_factory=ThermalConfig)
+    ball_form: BallFormConfig = field(default_factory=BallFormConfig)
+    stylus: StylusConfig = field(default_factory=StylusConfig)
     artifacts: tuple[ArtifactConfig, ...] = _f((), length=(1, 64))
     source: str = field(default="<memory>", compare=False)
 
@@ -236,8 +329,13 @@ class Scenario:
             raise ArmcalError(f"{self.source}: errors.frames: expected 0 or 4 joint frames")
 
     def to_dict(self) -> dict:
-        """Plain dictionary (lists, no source) accepted by :func:`scenario_from_dict`."""
-        return _to_plain(self)
+        """Plain dictionary (lists, no source) accepted by :func:`scenario_from_dict`; the
+        :data:`OPTIONAL_SECTIONS` still at their defaults are left out."""
+        d = _to_plain(self)
+        for name in OPTIONAL_SECTIONS:
+            if getattr(self, name) == type(getattr(self, name))():
+                del d[name]
+        return d
 
     def content_hash(self) -> str:
         """SHA-256 (hex) of the canonical JSON of :meth:`to_dict` — stable across runs."""
@@ -409,7 +507,7 @@ def load_scenario(path: str | Path) -> Scenario:
     return scenario_from_dict(d, str(path))
 
 
-BUILTIN = ("rigid", "paper", "compliant", "multi-sphere", "complete")
+BUILTIN = ("rigid", "paper", "compliant", "multi-sphere", "complete", "realistic")
 
 
 def builtin_scenarios() -> list[str]:

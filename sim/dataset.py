@@ -117,7 +117,18 @@ def _joints(q) -> dict:
     return {c: float(x) for c, x in zip(JOINT_COLUMNS, joints_to_file(q), strict=True)}
 
 
-def touch_message(rec) -> dict:
+def timed_schema() -> dict:
+    """PROBE_SCHEMA with the touch's time stamp ``time_s`` (written when the scenario has a
+    thermal drift: the time the temperature follows; docs/simulation.md)."""
+    d = json.loads(json.dumps(PROBE_SCHEMA))
+    d["required"].append("time_s")
+    d["properties"]["time_s"] = {"type": "number", "minimum": 0}
+    return d
+
+
+def touch_message(rec, with_time: bool = False) -> dict:
+    if with_time:
+        return {**touch_message(rec), "time_s": float(rec.time)}
     return {
         "index": int(rec.index),
         "artifact": rec.label,
@@ -155,7 +166,9 @@ def dataset_bytes(result, foxglove: bool = True) -> bytes:
     w.add_metadata("armcal", head)
     w.add_metadata("armcal.truth", {"json": truth_json})
     w.add_metadata("armcal.integrity", _checksums(head, json.loads(truth_json)))
-    schema = w.register_schema("armcal.ProbeTouch", "jsonschema", json.dumps(PROBE_SCHEMA).encode())
+    timed = world.thermal is not None
+    schema = w.register_schema("armcal.ProbeTouch", "jsonschema",
+                               json.dumps(timed_schema() if timed else PROBE_SCHEMA).encode())
     ch = w.register_channel(TOPIC_PROBE, "json", schema)
     fox = None
     if foxglove:
@@ -165,7 +178,8 @@ def dataset_bytes(result, foxglove: bool = True) -> bytes:
         fox.artifacts(0)
     for i, rec in enumerate(result.touches):
         t = (i + 1) * SECOND
-        w.add_message(ch, t, json.dumps(touch_message(rec), allow_nan=False).encode(), t, i)
+        w.add_message(ch, t, json.dumps(touch_message(rec, timed), allow_nan=False).encode(),
+                      t, i)
         if fox:
             fox.touch(t, rec)
     w.finish()
@@ -209,6 +223,7 @@ class Dataset:
     normals: np.ndarray
     iterations: np.ndarray
     channels: tuple[str, ...]
+    times: np.ndarray | None = None  # (N,) time stamps [s] when the file carries them
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -246,7 +261,22 @@ def read_dataset(path) -> Dataset:
         path, scenario, seed, versions, truth, labels, kinds,
         joints_from_file(meas), joints_from_file(true), travel * 1e-3, tips * 1e-3,
         defl * 1e-6, force, normal, iters.astype(int), rec.channels,
+        _times(path, rec.messages),
     )
+
+
+def _times(path: str, msgs: list[bytes]) -> np.ndarray | None:
+    """(N,) the messages' ``time_s`` [s], or None when the file has none."""
+    first = parse_json(msgs[0].decode("utf-8"), f"{path}: {TOPIC_PROBE} message 0")
+    if "time_s" not in first:
+        return None
+    try:
+        t = np.array([parse_json(m.decode("utf-8"), path)["time_s"] for m in msgs], float)
+    except (KeyError, TypeError, ValueError) as e:
+        raise _bad(path, f"{TOPIC_PROBE}: time_s: bad or missing ({e})") from None
+    if not np.all(np.isfinite(t)):
+        raise _bad(path, f"{TOPIC_PROBE}: time_s: non-finite value")
+    return t
 
 
 @dataclass

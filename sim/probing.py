@@ -6,11 +6,13 @@ import multiprocessing as mp
 import os
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from armcal.calib.errors import ArmcalError
+from armcal.models.hysteresis import touch_paths
+from armcal.models.thermal import time_stamps
 from armcal.scenarios.schema import Scenario
 
 from . import plans
@@ -34,10 +36,15 @@ class TouchTask:
     normal: np.ndarray
     max_shank: float  # [rad]
     posture: Posture | None = None  # plan = "explicit": the configuration to use
+    time: float = 0.0  # time stamp in the session [s] (models.thermal.time_stamps)
+    half_angle: float = 0.0  # cone seat half-angle [rad] (kind "point")
+    temperature: float = 0.0  # above the nominal's reference [K] (models.thermal)
 
 
 def touch_tasks(world: World) -> list[TouchTask]:
-    """Every touch of the scenario in order (placements in file order)."""
+    """Every touch of the scenario in order (placements in file order), with its time stamp
+    (scenario section ``thermal``: ``touch_seconds``, ``placement_seconds``) and, with a
+    thermal drift, the arm's temperature then."""
     tasks: list[TouchTask] = []
     lay, sc = world.layout, world.scenario
     rb = world.probe.ball_radius
@@ -57,10 +64,18 @@ def touch_tasks(world: World) -> list[TouchTask]:
             normals = np.tile(t.axis, (t.n_points, 1))
             targets = np.tile(t.point, (t.n_points, 1))
             kind, shank = "point", min(max_shank, np.pi / 2 - t.half_angle)
+        half = getattr(t, "half_angle", 0.0)
         for j in range(len(normals)):
             tasks.append(TouchTask(len(tasks), p_idx, j, label, kind, targets[j], normals[j],
-                                   shank, None if postures is None else postures[j]))
-    return tasks
+                                   shank, None if postures is None else postures[j],
+                                   half_angle=half))
+    th = sc.thermal
+    times = time_stamps(np.array([t.placement for t in tasks]), th.touch_seconds,
+                        th.placement_seconds)
+    temps = (world.thermal.delta_t(times) if world.thermal is not None
+             else np.zeros(len(times)))
+    return [replace(t, time=float(x), temperature=float(dt))
+            for t, x, dt in zip(tasks, times, temps, strict=True)]
 
 
 @dataclass(frozen=True)
@@ -81,6 +96,12 @@ class TouchRecord:
     normal: np.ndarray
     iterations: int
     compliance: np.ndarray  # (nc,) compliance dof values at equilibrium
+    # for readings made after the session is known (joint play): the readers' standard
+    # normal draws (4,), the joint change per metre of probe travel along the inward normal
+    # (4,), the time stamp [s]
+    noise: np.ndarray | None = None
+    approach: np.ndarray | None = None
+    time: float = 0.0
 
 
 class Prober:
@@ -91,6 +112,48 @@ class Prober:
         self.solver = ArmSolver(world.spec().compile())
         self.nominal = world.nominal_arm()
         self.scale = 1.0 + world.geometry.scale
+        if world.thermal is not None:
+            self.set_temperature(world.thermal.offset)
+
+    def set_temperature(self, dt: float) -> None:
+        """Expand the true arm's links to ``dt`` [K] above the reference (models.thermal):
+        body offsets and the column's travel per scale reading."""
+        s = self.world.thermal.scales(dt)
+        self.solver.set_length_scales(s)
+        self.scale = (1.0 + self.world.geometry.scale) * s[0]
+
+    def solve(self, target, normal, kind: str, q0, half_angle: float = 0.0):
+        """The true arm's equilibrium touching ``target`` (probe-centre position of a round
+        ball) with the probe force along ``normal``; a ball form error moves the target by
+        the ball's radius error in the contact direction (models.ballform)."""
+        force = self.world.force * normal
+        eq = self.solver.touch(target, force, q0)
+        form = self.world.ball_form
+        if form is None:
+            return eq
+        shift = np.zeros(3)
+        for _ in range(3):  # the contact direction in the ball's frame hardly moves
+            rot = self.solver.site_rotation(eq.joints, eq.compliance)
+            new = (form.sphere_shift(rot, normal) if kind == "sphere"
+                   else form.seat_shift(rot, normal, half_angle))
+            if np.max(np.abs(new - shift)) < 1e-13:
+                break
+            shift = new
+            eq = self.solver.touch(target + shift, force, eq.joints)
+        return eq
+
+    def record(self, index, label, kind, eq, normal, rng, time: float = 0.0) -> TouchRecord:
+        """The touch's record: readings of its true joints with draws from ``rng``."""
+        w = self.world
+        joints_true = eq.joints.copy()
+        joints_true[0] = eq.joints[0] / self.scale
+        noise = w.encoders.draw_noise((), rng)
+        measured = w.encoders.read_with(joints_true, noise)
+        rigid = self.solver.rigid_tip(eq.joints)
+        approach = self.solver.approach(eq.joints, eq.compliance, normal)
+        return TouchRecord(index, label, kind, measured, joints_true, float(eq.joints[0]),
+                           eq.tip, eq.tip - rigid, w.force * normal, normal, eq.iterations,
+                           eq.compliance.copy(), noise, approach, time)
 
     def run(self, task: TouchTask) -> TouchRecord:
         w, pl = self.world, self.world.scenario.planner
@@ -120,36 +183,20 @@ class Prober:
                 f"stylus within {np.degrees(task.max_shank):.0f} deg of the "
                 "normal; move the artifact or shrink its cap"
             )
-        force = w.force * task.normal
+        if w.thermal is not None:
+            self.set_temperature(task.temperature)
         order = rng.permutation(len(cands))
         for k in order[:4]:
             q0 = cands[k].copy()
             q0[0] *= self.scale  # nominal d0 as true travel
             try:
-                eq = self.solver.touch(task.target, force, q0)
+                eq = self.solve(task.target, task.normal, task.kind, q0, task.half_angle)
                 break
             except NotConverged:
                 continue
         else:
             raise ArmcalError(f"{where}: the true arm's IK did not converge")
-        joints_true = eq.joints.copy()
-        joints_true[0] = eq.joints[0] / self.scale
-        measured = w.encoders.read(joints_true, rng)
-        rigid = self.solver.rigid_tip(eq.joints)
-        return TouchRecord(
-            task.index,
-            task.label,
-            task.kind,
-            measured,
-            joints_true,
-            float(eq.joints[0]),
-            eq.tip,
-            eq.tip - rigid,
-            force,
-            task.normal,
-            eq.iterations,
-            eq.compliance.copy(),
-        )
+        return self.record(task.index, task.label, task.kind, eq, task.normal, rng, task.time)
 
 
 # ------------------------------------------------------------------- explicit plans (plan)
@@ -295,7 +342,24 @@ def simulate_scenario(
                     bar.update(len(out))
     if bar:
         bar.close()
+    records = session_readings(world, records)
     return SimResult(world, tuple(records), time.perf_counter() - t0)
+
+
+def session_readings(world: World, records: list[TouchRecord]) -> list[TouchRecord]:
+    """The readings of consecutive touches with joint play (models.hysteresis): each joint's
+    encoder reads its shaft, which the moves into the touches (the previous touch's retract
+    along its normal, the approach along this one's inward normal) have left up to half the
+    play off the link. Without play the records are returned as they are."""
+    play = world.play
+    if play is None or not records:
+        return list(records)
+    q = np.array([r.joints_true for r in records])
+    a = np.array([r.approach for r in records])
+    offsets = play.offsets(touch_paths(q, a, play.approach))
+    noise = np.array([r.noise for r in records])
+    measured = world.encoders.read_with(q + offsets, noise)
+    return [replace(r, measured=m) for r, m in zip(records, measured, strict=True)]
 
 
 # ------------------------------------------------------------------- articulated touches
@@ -352,14 +416,14 @@ def touch_articulated(prober: Prober, target, normal, branch: int, d0: float,
     start = q0.copy()
     start[0] *= prober.scale  # nominal d0 as true travel
     try:
-        eq = prober.solver.touch(target, w.force * normal, start)
+        eq = prober.solve(target, normal, kind, start, _half_angle(w, label))
     except NotConverged:
         raise ArmcalError(f"{where}: the true arm's IK did not converge") from None
     if np.max(np.abs(eq.joints[1:] - q0[1:])) > 0.1:
         raise ArmcalError(f"{where}: the true arm's IK left the requested branch")
-    joints_true = eq.joints.copy()
-    joints_true[0] = eq.joints[0] / prober.scale
-    rigid = prober.solver.rigid_tip(eq.joints)
-    return TouchRecord(index, label, kind, w.encoders.read(joints_true, rng), joints_true,
-                       float(eq.joints[0]), eq.tip, eq.tip - rigid, w.force * normal, normal,
-                       eq.iterations, eq.compliance.copy())
+    return prober.record(index, label, kind, eq, normal, rng)
+
+
+def _half_angle(world: World, label: str) -> float:
+    """Half-angle [rad] of the cone seat ``label`` of the world's layout (0 if none)."""
+    return next((p.half_angle for p in world.layout.points if p.label == label), 0.0)

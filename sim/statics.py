@@ -51,6 +51,36 @@ class ArmSolver:
         self._bias = np.zeros(model.nv)
         self.has_gravity = bool(np.any(model.opt.gravity != 0))
         self.lo, self.hi = model.jnt_range[[model.joint(n).id for n in JOINTS]].T.copy()
+        self._body_pos, self._site_pos = model.body_pos.copy(), model.site_pos.copy()
+        self._links = None
+
+    def set_length_scales(self, scales) -> None:
+        """Scale every body and site offset by the length factor of the link it sits on
+        (``scales`` (N+1,) per link 0..N; :func:`armcal.models.builder.length_links`): a
+        uniformly expanded arm. Ones restore the model as built."""
+        from armcal.models.builder import length_links
+
+        s = np.asarray(scales, dtype=float)
+        if self._links is None:
+            self._links = length_links(self.m)
+        bodies, sites = self._links
+        fb = np.where(bodies >= 0, s[np.maximum(bodies, 0)], 1.0)
+        self.m.body_pos[:] = self._body_pos * fb[:, None]
+        self.m.site_pos[:] = self._site_pos * s[sites][:, None]
+
+    def site_rotation(self, joints, qc) -> np.ndarray:
+        """(3, 3) orientation of the probe site (columns: its axes in the world) [1]."""
+        self._pose(np.asarray(joints, float), qc)
+        return self.d.site_xmat[self.site].reshape(3, 3).copy()
+
+    def approach(self, joints, qc, normal) -> np.ndarray:
+        """(4,) joint change per metre of probe travel along ``-normal`` with the column
+        held: theta1..3 from the probe Jacobian at the pose, 0 for d0."""
+        self._pose(np.asarray(joints, float), qc)
+        mujoco.mj_jacSite(self.m, self.d, self._jac, None, self.site)
+        out = np.zeros(len(JOINTS))
+        out[1:] = np.linalg.solve(self._jac[:, self.v_idx[1:]], -np.asarray(normal, float))
+        return out
 
     @property
     def n_compliance(self) -> int:

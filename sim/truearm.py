@@ -16,13 +16,30 @@ class TrueArm:
 
     ``tip(joints_true)`` takes ideal (error-free) readings (N, 4); ``tip_from_measured``
     first removes the encoders' systematic errors (not their noise). ``force`` (3,) or
-    (N, 3) [N] is a load at the probe centre (default: gravity only).
+    (N, 3) [N] is a load at the probe centre (default: gravity only). With a thermal drift
+    the arm is at the session's mean temperature (``thermal.offset_k``).
     """
 
     def __init__(self, world: World):
         self.world = world
         self.solver = ArmSolver(world.spec().compile())
         self.scale = 1.0 + world.geometry.scale
+        if world.thermal is not None:
+            s = world.thermal.scales(world.thermal.offset)
+            self.solver.set_length_scales(s)
+            self.scale *= s[0]
+
+    def approach(self, joints_true, normals) -> np.ndarray:
+        """(N, 4) joint change per metre of probe travel along ``-normals`` (N, 3) at the
+        (gravity-loaded) poses of ideal readings ``joints_true`` (N, 4)."""
+        q = np.atleast_2d(np.asarray(joints_true, float))
+        out = np.empty((len(q), 4))
+        for i, (qi, n) in enumerate(zip(q, np.atleast_2d(normals), strict=True)):
+            qq = qi.copy()
+            qq[0] *= self.scale
+            eq = self.solver.equilibrium(qq)
+            out[i] = self.solver.approach(eq.joints, eq.compliance, n)
+        return out
 
     def tip(self, joints_true, force=None) -> np.ndarray:
         q = np.atleast_2d(np.asarray(joints_true, float))

@@ -76,6 +76,49 @@ def physical(world: World) -> dict:
             }
         )
     out["compliance"] = comp
+    out.update(outside_models(world))
+    return out
+
+
+def outside_models(world: World) -> dict:
+    """The errors no calibration model represents (docs/simulation.md), in file units; only
+    those that are on."""
+    out = {}
+    if world.play is not None:
+        out["backlash"] = {
+            "widths": [float(w / ARCSEC) if k == "revolute" else float(w * 1e6)
+                       for w, k in zip(world.play.widths, world.arm.joint_kinds, strict=True)],
+            "units": "arcsec (revolute), um (prismatic), per joint in chain order",
+            "approach_mm": world.play.approach * 1e3,
+            "model": "play operator: the encoder reads a shaft up to half the width off the "
+                     "link; moves: retract, move, approach along the normal",
+        }
+    if world.thermal is not None:
+        th = world.thermal
+        out["thermal"] = {
+            "expansion_ppm_per_k": [float(a * 1e6) for a in th.alphas],
+            "links": "0 (column: base offset and travel scale), 1..N",
+            "offset_k": th.offset, "drift_k_per_h": th.rate * 3600.0,
+            "model": "lengths x (1 + alpha (offset + drift (t - t_mean))), t the touches' "
+                     "time_s, t_mean their mean; held-out and ISO points at offset",
+        }
+    if world.ball_form is not None:
+        bf = world.ball_form
+        out["ball_form"] = {"degrees": list(bf.degrees),
+                            "coefficients_um": [float(c * 1e6) for c in bf.coefficients],
+                            "model": "real orthonormal spherical harmonics in the probe "
+                                     "site's frame, orders -l..l per degree"}
+    if world.mount is not None:
+        out["mount"] = {"tilt_stiffness_n_m_per_rad": list(world.mount.stiffness),
+                        "pivot_z_mm": world.mount.pivot_z * 1e3,
+                        "model": "hinges about world x and y at the pivot under the arm"}
+    if world.stylus is not None:
+        st, pr = world.stylus, world.probe
+        out["stylus"] = {"youngs_modulus_gpa": st.youngs_modulus / 1e9,
+                         "length_mm": pr.stylus_length * 1e3,
+                         "diameter_mm": 2e3 * pr.stylus_radius,
+                         "tip_compliance_um_per_n": st.tip_compliance(pr) * 1e6,
+                         "model": "cantilever: one hinge pair at L/3 of stiffness 4EI/(3L)"}
     return out
 
 
@@ -140,15 +183,21 @@ def true_loads(world: World) -> Loads:
 
 
 def true_harmonics(world: World) -> tuple[int, np.ndarray]:
-    """(K, coefficients (3, K, 2) [rad]): a_k, b_k per joint in the calibrator's convention.
+    """(K, coefficients (3, K, 2) [rad]): a_k, b_k per joint in the calibrator's convention,
+    K the highest harmonic the encoders carry, at most the encoder term's highest order
+    (:data:`calib.terms.model.MAX_HARMONIC`; higher ones, a graduation spectrum's, have no
+    term and show in ``true_terms.residual.encoder_max_arcsec``).
 
     The simulator's error ``A sin(k theta + phi)`` of the true angle is, to first order in the
     error, ``a cos k r + b sin k r`` of the reading r with a = A sin phi, b = A cos phi."""
-    K = max([1] + [k for e in world.encoders.angles for k in e.harmonics])
+    from armcal.calib.terms.model import MAX_HARMONIC
+
+    K = min(MAX_HARMONIC, max([1] + [k for e in world.encoders.angles for k in e.harmonics]))
     coef = np.zeros((3, K, 2))
     for i, e in enumerate(world.encoders.angles):
         for k, a, ph in zip(e.harmonics, e.amplitudes, e.phases, strict=True):
-            coef[i, k - 1] += [a * np.sin(ph), a * np.cos(ph)]
+            if k <= K:
+                coef[i, k - 1] += [a * np.sin(ph), a * np.cos(ph)]
     return K, coef
 
 

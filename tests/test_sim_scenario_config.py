@@ -8,7 +8,7 @@ from armcal.scenarios.schema import builtin_scenarios, load_scenario, merge, sce
 
 def test_builtin_scenarios_load_and_round_trip():
     names = builtin_scenarios()
-    assert set(names) == {"rigid", "paper", "compliant", "multi-sphere", "complete"}
+    assert set(names) == {"rigid", "paper", "compliant", "multi-sphere", "complete", "realistic"}
     for n in names:
         sc = load_scenario(n)
         again = scenario_from_dict(sc.to_dict())

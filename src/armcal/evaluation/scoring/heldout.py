@@ -11,7 +11,10 @@ Per point (``docs/suites.md``, "Held-out set"):
   ``probe.force_n`` along it (the scenario's trigger force; zero force: gravity only);
 - truth: the probe centre of the true arm in static equilibrium under gravity and that load;
 - readings: the scenario's encoders (systematic errors, read noise and quantisation), stream
-  ``(seed, 80)``: the random part is the floor's reading term.
+  ``(seed, 80)``: the random part is the floor's reading term. With joint play (scenario
+  section ``backlash``) the points are probed in their order, each approached along its
+  normal, and read as the calibration touches are (:func:`armcal.sim.probing.session_readings`);
+  with a thermal drift the arm is at the session's mean temperature.
 """
 
 from __future__ import annotations
@@ -48,9 +51,23 @@ def heldout_set(world, n: int):
     q_true = arm.random_joints(n, stream(world.seed, 77))
     u = world.nominal_arm().points(q_true)[4]  # stylus direction, joint 3 -> tip
     cap = np.radians(world.scenario.probe.max_shank_angle_deg)
-    forces = world.force * probing_normals(-u, cap, stream(world.seed, 79))
-    readings = world.encoders.read(q_true, stream(world.seed, 80))
+    normals = probing_normals(-u, cap, stream(world.seed, 79))
+    forces = world.force * normals
+    if world.play is None:
+        readings = world.encoders.read(q_true, stream(world.seed, 80))
+    else:
+        readings = played_readings(world, arm, q_true, normals, stream(world.seed, 80))
     return readings, arm.tip(q_true, forces), forces
+
+
+def played_readings(world, arm, q_true, normals, rng) -> np.ndarray:
+    """Readings (n, 4) of points probed in order with joint play (the draws as without)."""
+    from armcal.models.hysteresis import touch_paths
+
+    noise = world.encoders.draw_noise((len(q_true),), rng)
+    approach = arm.approach(q_true, normals)
+    offsets = world.play.offsets(touch_paths(q_true, approach, world.play.approach))
+    return world.encoders.read_with(q_true + offsets, noise)
 
 
 def write_heldout(path: str, world, n: int) -> None:

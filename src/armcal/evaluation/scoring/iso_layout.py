@@ -424,16 +424,17 @@ def _stream(seed: int, *key: int) -> np.random.Generator:
 
 
 def simulate_group(ctx: Context, g: Group, slot_index: int):
-    """The touches of a planned group on the true arm: TouchRecords (ArmcalError if the
-    true arm cannot make one)."""
-    from armcal.sim.probing import Prober, touch_articulated
+    """The touches of a planned group on the true arm, probed in order: TouchRecords
+    (ArmcalError if the true arm cannot make one)."""
+    from armcal.sim.probing import Prober, session_readings, touch_articulated
 
     prober = Prober(ctx.world(g.artifacts))
     shank = ctx.max_shank if g.points == [] else min(
         ctx.max_shank, np.radians(90.0 - SEAT_HALF_ANGLE_DEG))
-    return [touch_articulated(prober, t.target, t.normal, t.branch, t.d0,
-                              _stream(ctx.seed, 78, slot_index, i), t.label, t.kind, i, shank)
-            for i, t in enumerate(g.touches)]
+    return session_readings(prober.world, [
+        touch_articulated(prober, t.target, t.normal, t.branch, t.d0,
+                          _stream(ctx.seed, 78, slot_index, i), t.label, t.kind, i, shank)
+        for i, t in enumerate(g.touches)])
 
 
 def iso_touches(scenario: dict, seed: int):
