@@ -123,6 +123,48 @@ def _noise(args, option: str) -> np.ndarray | None:
     return np.array([args.scale_noise_um * 1e-6, a, a, a])
 
 
+def diagnostic_noise(args) -> tuple[np.ndarray | None, str]:
+    """(reading noise (4,) or None, where it came from) for the diagnostics and the floor:
+    --reading-noise-arcsec, else --encoder-noise-arcsec, else an MCAP dataset's encoders."""
+    sigma = _noise(args, "reading_noise_arcsec")
+    if sigma is not None:
+        return sigma, "--reading-noise-arcsec"
+    if args.encoder_noise_arcsec:
+        return _noise(args, "encoder_noise_arcsec"), "--encoder-noise-arcsec"
+    if str(args.probes).lower().endswith(".mcap") and getattr(args, "noise_um", None) is None:
+        from armcal.evaluation.scoring.heldout import reading_sigma_of
+        from armcal.sim.dataset import read_dataset
+
+        return reading_sigma_of(read_dataset(args.probes).scenario), "the dataset's encoders"
+    return None, "not stated"
+
+
+def run_diagnostics(args, problem: Problem, u: np.ndarray, method: str = "lm",
+                    options: dict | None = None):
+    """The fit's diagnostics (``--diagnostics``), or None when off."""
+    from armcal.calib.analysis.diagnostics import diagnose
+
+    if args.diagnostics == "off":
+        return None
+    sigma, _ = diagnostic_noise(args)
+    refit = None
+    if args.diagnostics == "exact":
+        def refit(sub, u0):
+            return calibrate(sub, method, u0, seed=getattr(args, "seed", 0),
+                             **(options or {})).u
+    return diagnose(problem, u, sigma, refit=refit)
+
+
+def diagnostics_json(args, diag) -> dict:
+    """The calibration file's ``diagnostics`` object."""
+    return {**diag.to_json(), "noise_source": diagnostic_noise(args)[1]}
+
+
+def print_warnings(diag) -> None:
+    for w in diag.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+
+
 def result_to_calibration(res: CalibrationResult, problem: Problem, args, nominal_src: str,
                           extra_fit: dict | None = None) -> Calibration:
     fit = {
@@ -196,6 +238,9 @@ def cmd_calibrate(args) -> int:
         options["f_scale"] = args.loss_scale_um * 1e-6
     res = calibrate(problem, args.method, seed=args.seed, callback=progress, **options)
     cal = result_to_calibration(res, problem, args, nominal_src)
+    diag = run_diagnostics(args, problem, res.u, args.method, options)
+    if diag is not None:
+        cal.extra["diagnostics"] = diagnostics_json(args, diag)
     write_calibration(args.out, cal)
     if verbose:
         print(f"armcal calibrate: {problem.model.name}/{res.method} on {len(data)} touches, "
@@ -214,6 +259,8 @@ def cmd_calibrate(args) -> int:
                   "determine the parameters along them (LM leaves them at the start values). "
                   "`armcal identify` lists them.",
                   file=sys.stderr)
+        if diag is not None:
+            print_warnings(diag)
     return 0
 
 
@@ -221,16 +268,7 @@ def _floor_inputs(args, problem: Problem):
     """(reading noise (4,) or None, where it came from, evaluation joints, their name)."""
     from armcal.calib.analysis.floor import WORKSPACE_POINTS, WORKSPACE_SEED, workspace_joints
 
-    sigma = _noise(args, "reading_noise_arcsec")
-    source = "--reading-noise-arcsec"
-    if sigma is None and args.encoder_noise_arcsec:
-        sigma, source = _noise(args, "encoder_noise_arcsec"), "--encoder-noise-arcsec"
-    if sigma is None and args.noise_um is None and str(args.probes).lower().endswith(".mcap"):
-        from armcal.evaluation.scoring.heldout import reading_sigma_of
-        from armcal.sim.dataset import read_dataset
-
-        sigma, source = reading_sigma_of(read_dataset(args.probes).scenario), \
-            "the dataset's encoders"
+    sigma, source = diagnostic_noise(args)
     if args.floor_at == "touches":
         return sigma, source, problem.data.joints, "touches"
     q = workspace_joints(joint_ranges(), WORKSPACE_POINTS, np.random.default_rng(WORKSPACE_SEED))
@@ -248,9 +286,14 @@ def cmd_identify(args) -> int:
         raise ArmcalError(f"--noise-um and {source}: give one noise model for the floor")
     rep = analyse(problem, touch_sigma=sigma, joint_sigma=joint_sigma, eval_joints=q,
                   floor_at=at)
+    diag = None
+    if args.diagnostics != "off":  # the diagnostics need a fit: the default LM
+        diag = run_diagnostics(args, problem, calibrate(problem, "lm").u)
     if args.json:
         d = rep.to_json()
         d.setdefault("floor_at", at)  # reported even when no noise gives a floor
+        if diag is not None:
+            d["diagnostics"] = diagnostics_json(args, diag)
         sys.stdout.write(json.dumps(d, indent=1) + "\n")
         return 0
     print(f"model {problem.model.name}: {problem.n_residuals} residuals, "
@@ -273,4 +316,10 @@ def cmd_identify(args) -> int:
               f"(parameter {f.param_um:.4g} um, {reading}; noise: "
               f"{source if joint_sigma is not None else 'per-residual sigma'}; "
               "docs/calibration.md, 'The floor')")
+    if diag is not None:
+        print(f"diagnostics of an lm fit ({diag.mode} leave-one-artifact-out, level "
+              f"{diag.level:g} per family; docs/calibration.md, 'Model adequacy'): "
+              + ("no warning" if not diag.warnings else f"{len(diag.warnings)} warning(s)"))
+        for w in diag.warnings:
+            print(f"warning: {w}")
     return 0

@@ -35,6 +35,13 @@ def _add_problem_args(p: argparse.ArgumentParser) -> None:
                         "loads.probe_force_n, or an MCAP dataset's)")
 
 
+def _add_diagnostics_arg(p: argparse.ArgumentParser, note: str = "") -> None:
+    p.add_argument("--diagnostics", choices=("linear", "exact", "off"), default="linear",
+                   help="model-adequacy diagnostics of the fit (docs/calibration.md): "
+                        "leave-one-artifact-out linearised (default) or by exact refits, or "
+                        "none" + note)
+
+
 def _calibrate_parser(sub) -> None:
     p = sub.add_parser("calibrate", help="calibrate a kinematic model from touches")
     _add_problem_args(p)
@@ -48,6 +55,11 @@ def _calibrate_parser(sub) -> None:
                    help="method option, repeatable (e.g. --option population=80 "
                         "--option crossover=uniform); values are JSON or plain strings")
     p.add_argument("--seed", type=SEED, default=0)
+    p.add_argument("--reading-noise-arcsec", type=number(0, 3600), default=None,
+                   help="random error of one angle reading (1 sigma; column: "
+                        "--scale-noise-um) for the diagnostics' chi-square test; default "
+                        "--encoder-noise-arcsec, or an MCAP dataset's own encoders")
+    _add_diagnostics_arg(p)
     p.add_argument("--out", required=True, help="calibration JSON to write")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--progress-every", type=integer(1), default=10)
@@ -77,6 +89,7 @@ def _predict_identify_iso_parsers(sub) -> None:
     p.add_argument("--floor-at", choices=("workspace", "touches"), default="workspace",
                    help="evaluate the floor at workspace configurations (the suites' "
                         "sampler, default) or at the touched configurations")
+    _add_diagnostics_arg(p, "; identify fits lm for them")
     p.add_argument("--json", action="store_true")
 
     p = sub.add_parser("iso", help="ISO 10360-12-style figures of probe files with a calibration")

@@ -21,7 +21,10 @@ best rigid alignment), ``uncalibrated_rms_um`` (the nominal model, same measure)
 (share of the parameter term due to the column's scale / tilt directions), ``param_error_id``
 (RPY/rpy+ with exact truth: norm of the parameter error projected on the identifiable
 subspace, column units mrad and mm), ISO figures ``iso_*``, and the calibrator's
-``iterations``, ``evaluations``, ``calib_status``, ``rank``, ``history``.
+``iterations``, ``evaluations``, ``calib_status``, ``rank``, ``history``, and
+``diagnostics``: what the user sees without the truth (:mod:`armcal.calib.analysis.diagnostics`,
+with the noise the dataset records and its exact calibrated lengths): ``warnings``, which
+families ``fired``, each family's smallest p-value ``min_p``, ``rms_ratio`` and ``dof``.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from armcal.calib import get_model
+from armcal.calib.analysis.diagnostics import diagnose
 from armcal.calib.analysis.floor import floor, floor_shares, param_covariance
 from armcal.calib.io.atomic import atomic_write_text
 from armcal.calib.io.data import ProbeData
@@ -148,6 +152,18 @@ def _floor_metrics(problem: Problem, u: np.ndarray, scenario: dict, q_h,
     return out
 
 
+def case_diagnostics(problem: Problem, u: np.ndarray, scenario: dict) -> dict:
+    """The fit's diagnostics as a result field (module docstring)."""
+    js = reading_sigma_of(scenario)
+    d = diagnose(problem, u, js if np.any(js > 0) else None, length_sigma=0.0)
+    return {"warnings": d.warnings,
+            "fired": {f: d.fired(f) for f in d.tests},
+            "min_p": {f: min((t.p for t in ts), default=None) for f, ts in d.tests.items()},
+            "significant": sorted(t.subject for ts in d.tests.values() for t in ts
+                                  if t.significant),
+            "rms_ratio": d.rms_ratio, "dof": d.dof}
+
+
 def _true_params(model_name: str, truth: dict, where: str) -> np.ndarray | None:
     """The exact truth in the model's parameters, where the truth file gives it."""
     rpy = get_model("rpy").parameters
@@ -182,6 +198,7 @@ def score_case(case: Case, dataset_path: str) -> dict:
                 "n_unknowns": res.n_unknowns, "history": _downsample(res.history),
                 "calib_seconds": calib_seconds})
     out.update(_floor_metrics(problem, res.u, ds.scenario, q_h, out["heldout_rms_um"]))
+    out["diagnostics"] = case_diagnostics(problem, res.u, ds.scenario)
     truth = _true_params(problem.model.name, ds.truth, dataset_path)
     if truth is not None:
         out["param_error_id"] = param_error_id(problem, res.u, res.params - truth)

@@ -1,0 +1,436 @@
+"""Model adequacy without the truth: does the fitted model explain the residuals?
+
+Every diagnostic works on the whitened residuals projected off the model's span
+(:class:`calib.analysis.residual_space.ResidualSpace`: ``e``, with ``dof`` degrees of freedom),
+for any base model and terms and any estimator. Each is a family of hypothesis tests at its
+own family-wise level ``level`` (Holm's step-down correction over the family's tests):
+
+- ``chi2`` -- residual RMS against the readings' noise (only when the noise is known):
+  ``|e|^2 ~ chi2(dof)``; fires when the residuals are larger than the noise explains.
+- ``harmonics`` -- per revolute joint i and harmonic k = 1..K not in the model: regress e on
+  the projected columns of an encoder error ``a cos k theta_i + b sin k theta_i`` (the
+  residuals' sensitivity to theta_i times the harmonic); F-test with (2, dof - 2) degrees of
+  freedom. A significant k names an unmodelled harmonic of that encoder, its amplitude the
+  fitted ``hypot(a, b)``.
+- ``column`` -- per prismatic joint: a reading error and a small rigid motion of the arm
+  that vary smoothly with the joint's travel (Legendre polynomials 1..3 and 1..2 of the
+  normalised travel): F-test; names a column error (tilt, scale, straightness).
+- ``drift`` -- the same kind of columns against the touch order (time): zero drift of every
+  joint, length drift of every link (the link's length parameters times themselves), a rigid
+  drift of the arm; F-test; names a change during the session (temperature, mount).
+- ``artifacts`` -- leave one artifact out (its group: a sphere, a ball bar's two spheres, a
+  fixed point): the linearised deleted residuals of its rows (Sherman-Morrison-Woodbury on its
+  block of the hat matrix) and the F-test of a mean shift of those rows, (q_a, dof - q_a);
+  names an artifact the others do not agree with. ``mode="exact"`` refits without it.
+
+The F-tests need no noise level (they compare the explained part with the rest of the same
+residuals), so they run on data without a stated noise too (then on the fit's own weights).
+Under the null (the model's span holds the truth, Gaussian noise) each family fires with
+probability <= ``level``; ``tests/test_diagnostics.py`` measures it on in-span data.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import stats
+
+from ..kinematics.chain import TRANS
+from ..problem.residuals import Problem
+from ..terms.model import MAX_HARMONIC
+from ..units import ARCSEC
+from .residual_space import ResidualSpace
+
+#: default family-wise level of each diagnostic
+LEVEL = 0.05
+#: highest encoder harmonic tested
+HARMONICS = 32
+#: a candidate column whose projection keeps less than this of its norm is in the span
+IN_SPAN = 1e-6
+FAMILIES = ("chi2", "harmonics", "column", "drift", "artifacts")
+#: 1 - leverage below which an artifact alone determines a direction (not cross-validated)
+LEVERAGE_ONE = 1e-6
+
+
+@dataclass(frozen=True)
+class HypothesisTest:
+    """One hypothesis test: family, subject, statistic, degrees of freedom, p-value and
+    what it estimated (``detail``); ``significant`` after the family's Holm correction."""
+
+    family: str
+    subject: str
+    statistic: float
+    dof: tuple[int, ...]
+    p: float
+    detail: dict = field(default_factory=dict)
+    significant: bool = False
+
+    def to_json(self) -> dict:
+        return {"subject": self.subject, "statistic": float(self.statistic),
+                "dof": [int(d) for d in self.dof], "p": float(self.p),
+                "significant": bool(self.significant), **self.detail}
+
+
+@dataclass(frozen=True)
+class Diagnostics:
+    """The diagnostics of one fit: ``warnings`` (one line each: the effect and what to try),
+    every test per family, the residual space's dof and, with a known noise, the RMS of the
+    whitened residuals (1 when they are noise)."""
+
+    warnings: list[str]
+    tests: dict[str, list[HypothesisTest]]
+    level: float
+    dof: int
+    noise: str
+    rms_ratio: float | None
+    mode: str
+
+    def fired(self, family: str) -> bool:
+        return any(t.significant for t in self.tests.get(family, []))
+
+    def to_json(self) -> dict:
+        return {
+            "warnings": list(self.warnings),
+            "level": self.level,
+            "correction": "Holm within each family",
+            "dof": self.dof,
+            "noise": self.noise,
+            "rms_ratio": self.rms_ratio,
+            "mode": self.mode,
+            "fired": {f: self.fired(f) for f in FAMILIES if f in self.tests},
+            "tests": {f: [t.to_json() for t in ts] for f, ts in self.tests.items()},
+        }
+
+
+# -------------------------------------------------------------------------- statistics
+def holm(tests: list[HypothesisTest], level: float) -> list[HypothesisTest]:
+    """``tests`` with ``significant`` set by Holm's step-down procedure at ``level``."""
+    order = np.argsort([t.p for t in tests], kind="stable")
+    sig = np.zeros(len(tests), bool)
+    for rank, i in enumerate(order):
+        if tests[i].p > level / (len(tests) - rank):
+            break
+        sig[i] = True
+    return [HypothesisTest(t.family, t.subject, t.statistic, t.dof, t.p, t.detail, bool(s))
+            for t, s in zip(tests, sig, strict=True)]
+
+
+def f_test(space: ResidualSpace, X: np.ndarray):
+    """(F, q, p, coefficients) of regressing the projected residuals on candidate columns
+    ``X`` (m, k) (problem rows, unwhitened); None when the columns are in the model's span
+    or too many for the dof."""
+    Xw = space.whiten(X)
+    return f_test_projected(space, Xw, space.project_whitened(Xw))
+
+
+def f_test_projected(space: ResidualSpace, Xw: np.ndarray, Xt: np.ndarray):
+    """:func:`f_test` of whitened columns ``Xw`` (m', k) and their projection ``Xt``."""
+    keep = np.linalg.norm(Xt, axis=0) > IN_SPAN * np.maximum(np.linalg.norm(Xw, axis=0), 1e-300)
+    if not keep.any():
+        return None
+    Xk = Xt[:, keep]
+    U, S, Vt = np.linalg.svd(Xk, full_matrices=False)
+    good = S > 1e-8 * S[0]
+    q = int(good.sum())
+    if q >= space.dof:
+        return None
+    z = U[:, good].T @ space.e
+    ss = float(z @ z)
+    rest = max(space.rss - ss, 1e-300)
+    F = (ss / q) / (rest / (space.dof - q))
+    coef = np.zeros(Xw.shape[1])
+    coef[keep] = Vt[good].T @ (z / S[good])
+    return F, q, float(stats.f.sf(F, q, space.dof - q)), coef
+
+
+def joint_kinds(problem: Problem) -> list[str]:
+    """'prismatic' or 'revolute' per joint, from the op each joint drives."""
+    chain = problem.model.base.chain
+    kinds = {o.joint: ("prismatic" if o.kind == TRANS else "revolute")
+             for o in chain.ops if o.joint >= 0}
+    return [kinds[j] for j in range(chain.n_joints)]
+
+
+def joint_names(problem: Problem) -> list[str]:
+    """The joints' names: d{j} (prismatic), theta{j} (revolute)."""
+    return [("d" if k == "prismatic" else "theta") + str(j)
+            for j, k in enumerate(joint_kinds(problem))]
+
+
+def _legendre(x: np.ndarray, orders) -> np.ndarray:
+    """(N, len(orders)) Legendre polynomials of x in [-1, 1]."""
+    return np.stack([np.polynomial.legendre.Legendre.basis(k)(x) for k in orders], axis=1)
+
+
+def _normalised(x: np.ndarray) -> np.ndarray:
+    span = np.ptp(x)
+    return 2 * (x - x.min()) / span - 1 if span > 0 else np.zeros_like(x)
+
+
+def _rigid(tips: np.ndarray) -> np.ndarray:
+    """(N, 3, 6) probe displacements of 3 translations and 3 small rotations about the base
+    origin."""
+    out = np.zeros((len(tips), 3, 6))
+    for a in range(3):
+        e = np.eye(3)[a]
+        out[:, :, a] = e
+        out[:, :, 3 + a] = np.cross(e, tips)
+    return out
+
+
+def _modulated(V: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """(N, 3, k * j) displacement columns V (N, 3, k) times each of the functions f (N, j)."""
+    return (V[:, :, :, None] * f[:, None, None, :]).reshape(len(V), 3, -1)
+
+
+# ---------------------------------------------------------------------------- families
+@dataclass(frozen=True)
+class Candidate:
+    """An error the model may lack: whitened columns ``Xw`` (m', k) of its effect on the
+    residuals, and what to report about it (``detail``; ``amplitude``: report the fitted
+    coefficients' hypot in arcsec)."""
+
+    family: str
+    subject: str
+    Xw: np.ndarray
+    detail: dict = field(default_factory=dict)
+    amplitude: bool = False
+
+
+def select(space: ResidualSpace, families: dict[str, list[Candidate]], level: float):
+    """Forward selection with Holm's thresholds in every family at once.
+
+    Each round tests every candidate left against the space. In each family the candidate
+    with the smallest p is significant if p <= level / (the family's candidates left); of
+    the families with one, the one whose p is smallest relative to its threshold wins: the
+    candidate joins the model (the space is augmented by its columns) and the round is done
+    again. Under the null each family's first rejection is Holm's (family-wise error <=
+    level); later rounds test what is left given what was found, so one unmodelled error is
+    reported once, by the candidate that explains it best, not again by its aliases (nearby
+    harmonics on few angles, a drift that looks like a harmonic of the joint that moved).
+    Returns ({family: tests}, augmented space)."""
+    cands = [c for cs in families.values() for c in cs]
+    projected = [space.project_whitened(c.Xw) for c in cands]
+    last: dict[int, HypothesisTest] = {}
+    left = set(range(len(cands)))
+    while left:
+        best: dict[str, tuple] = {}
+        for i in sorted(left):
+            res = f_test_projected(space, cands[i].Xw, projected[i])
+            if res is None:
+                left.discard(i)
+                continue
+            last[i] = _hypothesis(cands[i], space, res, False)
+            f = cands[i].family
+            if f not in best or res[2] < best[f][1][2]:
+                best[f] = (i, res)
+        count = {f: sum(cands[i].family == f for i in left) for f in best}
+        ratio = {f: res[2] * count[f] / level for f, (_, res) in best.items()}
+        winner = min(ratio, key=ratio.get, default=None)
+        if winner is None or ratio[winner] > 1.0:
+            break
+        i, res = best[winner]
+        last[i] = _hypothesis(cands[i], space, res, True)
+        left.discard(i)
+        space, Q = space.augmented(projected[i])
+        projected = [X - Q @ (Q.T @ X) for X in projected]
+    tests = {f: [last[i] for i in sorted(last) if cands[i].family == f] for f in families}
+    return tests, space
+
+
+def _hypothesis(c: Candidate, space: ResidualSpace, res, significant: bool) -> HypothesisTest:
+    F, q, pv, coef = res
+    detail = dict(c.detail)
+    if c.amplitude:
+        detail["amplitude_arcsec"] = float(np.hypot(*coef[:2])) / ARCSEC
+    return HypothesisTest(c.family, c.subject, F, (q, space.dof - q), pv, detail, significant)
+
+
+def chi2_test(space: ResidualSpace) -> list[HypothesisTest]:
+    if not space.noise_known or space.dof <= 0:
+        return []
+    p = float(stats.chi2.sf(space.rss, space.dof))
+    return [HypothesisTest("chi2", "residuals", space.rss, (space.dof,), p,
+                           {"rms_ratio": float(np.sqrt(space.rss / space.dof))})]
+
+
+def harmonic_candidates(space: ResidualSpace, harmonics: int = HARMONICS) -> list[Candidate]:
+    """One candidate per revolute joint and harmonic k the model lacks (module docstring)."""
+    p = space.problem
+    q = p.data.joints
+    out = []
+    names = joint_names(p)
+    ks = np.arange(p.model.harmonics + 1, harmonics + 1)
+    for j, kind in enumerate(joint_kinds(p)):
+        if kind != "revolute" or not len(ks):
+            continue
+        g = space.joint_jacobian[:, :, j]
+        arg = ks[None, :] * q[:, j:j + 1]  # (N, K)
+        f = np.stack([np.cos(arg), np.sin(arg)], axis=2).reshape(len(q), -1)  # cos, sin per k
+        Xw = space.whiten(space.touch_columns(g[:, :, None] * f[:, None, :]))
+        out += [Candidate("harmonics", f"{names[j]} harmonic {k}", Xw[:, 2 * n:2 * n + 2],
+                          {"joint": names[j], "harmonic": int(k)}, amplitude=True)
+                for n, k in enumerate(ks)]
+    return out
+
+
+def column_candidates(space: ResidualSpace) -> list[Candidate]:
+    """Per prismatic joint: reading error (orders 1..3) and rigid motion (orders 1..2) of the
+    normalised travel."""
+    p = space.problem
+    out = []
+    names = joint_names(p)
+    for j, kind in enumerate(joint_kinds(p)):
+        if kind != "prismatic":
+            continue
+        x = _normalised(p.data.joints[:, j])
+        V = np.concatenate([_modulated(space.joint_jacobian[:, :, j:j + 1],
+                                       _legendre(x, (1, 2, 3))),
+                            _modulated(_rigid(space.tips), _legendre(x, (1, 2)))], axis=2)
+        out.append(Candidate("column", names[j], space.whiten(space.touch_columns(V)),
+                             {"joint": names[j]}))
+    return out
+
+
+def drift_candidates(space: ResidualSpace) -> list[Candidate]:
+    """Zero drift of every joint, length drift of every link, rigid drift, against the touch
+    order (the data's row order)."""
+    p = space.problem
+    t = _normalised(np.arange(len(p.data), dtype=float))[:, None]
+    _, Jp = p._jacobian_params(space.params)
+    base = p.model.base
+    links = sorted({par.joint for par in base.parameters if par.kind == "length"})
+    scale = np.stack([sum(space.params[i] * Jp[:, :, i] for i, par in enumerate(base.parameters)
+                          if par.kind == "length" and par.joint == j) for j in links], axis=2)
+    prism = [j for j, k in enumerate(joint_kinds(p)) if k == "prismatic"]
+    travel = space.joint_jacobian[:, :, prism] * p.data.joints[:, None, prism]
+    V = np.concatenate([space.joint_jacobian, scale, travel, _rigid(space.tips)], axis=2)
+    return [Candidate("drift", "touch order",
+                      space.whiten(space.touch_columns(_modulated(V, t))))]
+
+
+def artifact_tests(space: ResidualSpace, deleted=None) -> list[HypothesisTest]:
+    """Leave each artifact group out (linearised; ``deleted``: {labels: whitened deleted
+    residuals of its rows} from exact refits instead)."""
+    out = []
+    e, U = space.e, space.U
+    for g in space.groups:
+        n = len(g.rows) - g.Q.shape[1]
+        if n <= 0 or not len(g.rows):
+            continue
+        ea, Ua = e[g.rows], U[g.rows]
+        w, vec = np.linalg.eigh(np.eye(U.shape[1]) - Ua.T @ Ua)
+        ok = w > LEVERAGE_ONE
+        inv = (vec[:, ok] / w[ok]) @ vec[:, ok].T
+        lin = ea + Ua @ (inv @ (Ua.T @ ea))  # deleted residuals (SMW)
+        d = lin if deleted is None else deleted.get(g.labels, lin)
+        T = float(d @ (d - Ua @ (Ua.T @ d)))  # d' (I - H_aa) d
+        q = n - int((~ok).sum())
+        if q <= 0 or q >= space.dof:
+            continue
+        F = (T / q) / (max(space.rss - T, 1e-300) / (space.dof - q))
+        pv = float(stats.f.sf(F, q, space.dof - q))
+        fit = space.unwhiten(ea, g.rows)
+        loo = space.unwhiten(d, g.rows)
+        out.append(HypothesisTest("artifacts", "+".join(g.labels), F, (q, space.dof - q), pv,
+                                  {"labels": list(g.labels), "rows": len(g.rows),
+                                   "fit_rms_um": _rms_um(fit), "loo_rms_um": _rms_um(loo),
+                                   "linear_loo_rms_um": _rms_um(space.unwhiten(lin, g.rows))}))
+    return out
+
+
+def _rms_um(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) * 1e6
+
+
+# ------------------------------------------------------------------------------ entry
+def diagnose(problem: Problem, u: np.ndarray, joint_sigma=None, *, level: float = LEVEL,
+             harmonics: int = HARMONICS, length_sigma: float | None = None,
+             refit=None) -> Diagnostics:
+    """Every diagnostic of the fit ``u`` of ``problem`` (module docstring). joint_sigma: (4,)
+    the readings' random error (SI) or None; length_sigma [m]: of the calibrated lengths
+    (None: the problem's; 0: exact); ``refit(problem, u0) -> u``: leave each artifact out by
+    refitting with it (:mod:`calib.analysis.loao`) instead of the linearised form.
+
+    chi2 is tested on the model as fitted; harmonics, column and drift together by forward
+    selection (:func:`select`), each at its own level; the artifacts given what those found
+    (their columns join the model), so one unmodelled error is reported once, by the family
+    that names it best."""
+    from .loao import exact_deleted
+
+    space = ResidualSpace(problem, u, joint_sigma, length_sigma)
+    dof = space.dof
+    tests = {"chi2": holm(chi2_test(space), level)}
+    found, space = select(space, {"harmonics": harmonic_candidates(space, harmonics),
+                                  "column": column_candidates(space),
+                                  "drift": drift_candidates(space)}, level)
+    tests.update(found)
+    deleted = None if refit is None else exact_deleted(space, refit)
+    tests["artifacts"] = holm(artifact_tests(space, deleted), level)
+    rms = tests["chi2"][0].detail["rms_ratio"] if tests["chi2"] else None
+    noise = "stated" if space.noise_known else "not stated: the fit's weights, F-tests only"
+    mode = "linear" if refit is None else "exact"
+    return Diagnostics(warnings(problem, tests), tests, level, dof, noise, rms, mode)
+
+
+# --------------------------------------------------------------------------- warnings
+def _p(p: float) -> str:
+    return f"{p:.1g}"
+
+
+def _spec_with_harmonics(problem: Problem, k: int) -> str:
+    m = problem.model
+    terms = [t for t in m.terms if not t.startswith("encoder")] + [f"encoder{k}"]
+    return f"{m.base.name}:{','.join(sorted(terms))}"
+
+
+def warnings(problem: Problem, tests: dict) -> list[str]:
+    """One line per fired diagnostic (per joint for the harmonics): effect and what to try."""
+    out = []
+    for t in tests.get("chi2", []):
+        if t.significant:
+            out.append(f"residuals are {t.detail['rms_ratio']:.2g}x what the reading noise "
+                       f"explains (chi2 = {t.statistic:.4g} on {t.dof[0]} dof, p = {_p(t.p)}): "
+                       "the model misses a systematic error (see the other warnings) or the "
+                       "noise is understated")
+    by_joint: dict[str, list[HypothesisTest]] = {}
+    for t in tests.get("harmonics", []):
+        if t.significant:
+            by_joint.setdefault(t.detail["joint"], []).append(t)
+    for joint, ts in by_joint.items():
+        ts = sorted(ts, key=lambda t: t.p)
+        top, ks = ts[0], sorted(t.detail["harmonic"] for t in ts)
+        need = max(ks)
+        also = f"; also {', '.join(str(k) for k in ks if k != top.detail['harmonic'])}" \
+            if len(ks) > 1 else ""
+        what = f"try {_spec_with_harmonics(problem, min(need, MAX_HARMONIC))}"
+        if need > MAX_HARMONIC:
+            what += (f" and an error map of this encoder (the encoder terms stop at "
+                     f"{MAX_HARMONIC})")
+        out.append(f"residuals show harmonic {top.detail['harmonic']} of {joint} "
+                   f"({top.detail['amplitude_arcsec']:.2g}\", p = {_p(top.p)}{also}): "
+                   f"the model lacks it; {what}")
+    for t in tests.get("column", []):
+        if t.significant:
+            base = problem.model.base.name
+            what = ("try rpy+ (column tilt and scale)" if base in ("rpy", "dh", "mdh") else
+                    "the column's straightness or its carriage's rotation varies along the "
+                    "travel (no model term): map the column")
+            out.append(f"residuals vary with the travel of {t.detail['joint']} (F = "
+                       f"{t.statistic:.3g} on {t.dof[0]} and {t.dof[1]} dof, p = {_p(t.p)}): "
+                       f"the model lacks a column error; {what}")
+    for t in tests.get("drift", []):
+        if t.significant:
+            out.append(f"residuals drift with the touch order (F = {t.statistic:.3g} on "
+                       f"{t.dof[0]} and {t.dof[1]} dof, p = {_p(t.p)}): the arm changed during "
+                       "the session (temperature, mount, settling); let it reach a steady "
+                       "temperature and re-probe a reference artifact at the start and end")
+    for t in tests.get("artifacts", []):
+        if t.significant:
+            d = t.detail
+            out.append(f"artifact {t.subject} does not fit the others (leave-one-out RMS "
+                       f"{d['loo_rms_um']:.3g} um against {d['fit_rms_um']:.3g} um in the fit, "
+                       f"p = {_p(t.p)}): check its radius, length and fixing, or an error "
+                       "that depends on where or how the arm probes (mount, loads, probe)")
+    return out

@@ -1,0 +1,174 @@
+"""Model-adequacy diagnostics: false-alarm rate on in-span data, power on unmodelled effects,
+the linearised leave-one-artifact-out against exact refits (kinematic-only touches)."""
+
+import functools
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from armcal.calib import get_model
+from armcal.calib.analysis.diagnostics import FAMILIES, HypothesisTest, diagnose, holm
+from armcal.calib.analysis.loao import exact_deleted
+from armcal.calib.analysis.residual_space import ResidualSpace
+from armcal.calib.io.data import ProbeData
+from armcal.calib.problem.artifacts import ArtifactSet
+from armcal.calib.problem.residuals import Problem
+from armcal.calib.solvers.lm import levenberg_marquardt
+from armcal.calib.units import ARCSEC
+from armcal.models import joint_ranges, nominal_parameters
+from armcal.sim.synthetic import DEFAULT_CENTRES, perturb, sphere_touches
+
+SIGMA = np.array([1e-6, ARCSEC, ARCSEC, ARCSEC])  # reading noise: d0 [m], angles [rad]
+
+
+@functools.cache
+def _arm(arm: int, per_sphere: int):
+    """A rigid RPY arm (errors drawn from ``arm``) probed on the four default spheres."""
+    rng = np.random.default_rng(arm)
+    nominal = nominal_parameters("rpy")
+    true = perturb("rpy", nominal, rng)
+    s = sphere_touches("rpy", true, DEFAULT_CENTRES, 0.0155, per_sphere, rng, joint_ranges(),
+                       angle_noise=0.0, d0_noise=0.0)
+    return s, nominal
+
+
+def _touches(seed: int, per_sphere: int = 24, arms: int = 5):
+    """Touches of one of ``arms`` true arms, readings with fresh SIGMA noise from ``seed``."""
+    s, nominal = _arm(seed % arms, per_sphere)
+    q = s.true_joints + SIGMA * np.random.default_rng(10_000 + seed).standard_normal(
+        s.true_joints.shape)
+    return replace(s, data=ProbeData(s.data.labels, q, "<test>")), nominal
+
+
+def _fit(s, nominal, measured=None, model: str = "rpy", **kw):
+    data = s.data if measured is None else ProbeData(s.data.labels, measured, "<test>")
+    arts = ArtifactSet.uniform_spheres(data.label_names(), 15.5)
+    p = Problem(get_model(model), data, arts, nominal, **kw)
+    return p, levenberg_marquardt(p).u
+
+
+def test_holm_steps_down():
+    ts = [HypothesisTest("x", str(i), 0.0, (1,), p) for i, p in enumerate([0.01, 0.04, 0.03, 0.5])]
+    assert [t.significant for t in holm(ts, 0.05)] == [True, False, False, False]
+    ts = [HypothesisTest("x", str(i), 0.0, (1,), p) for i, p in enumerate([0.001, 0.02, 0.016])]
+    assert [t.significant for t in holm(ts, 0.05)] == [True, True, True]
+
+
+def test_false_alarms_on_in_span_data_stay_at_the_level():
+    """100 seeds of data the model spans: each family fires in <= 5 % of cases in
+    expectation (Binomial(100, 0.05) exceeds 12 with probability 0.002), and the chi-square
+    p-values are uniform."""
+    fired = dict.fromkeys(FAMILIES, 0)
+    chi2_p = []
+    for seed in range(100):
+        s, nominal = _touches(seed, per_sphere=16, arms=4)
+        p, u = _fit(s, nominal)
+        d = diagnose(p, u, SIGMA, harmonics=12)
+        for f in FAMILIES:
+            fired[f] += d.fired(f)
+        chi2_p.append(d.tests["chi2"][0].p)
+        assert d.dof == 64 - 21  # 4 spheres x 16 touches, rank 21 (12 centres + 9 geometry)
+    assert all(n <= 12 for n in fired.values()), fired
+    assert stats.kstest(chi2_p, "uniform").pvalue > 0.001
+
+
+def _with_harmonic(s, joint: int, k: int, amplitude: float, phase: float):
+    q = s.data.joints.copy()
+    q[:, joint] += amplitude * np.sin(k * s.true_joints[:, joint] + phase)
+    return q
+
+
+def test_an_unmodelled_harmonic_is_found_and_named():
+    """A 4-arcsec harmonic 5 on theta2: the family fires on theta2 in >= 19 of 20 cases and
+    names harmonic 5 first in most (nearby orders alias on 96 touches); its amplitude is
+    estimated to 40 %."""
+    fired = named = 0
+    for seed in range(20):
+        s, nominal = _touches(100 + seed)
+        p, u = _fit(s, nominal, _with_harmonic(s, 2, 5, 4 * ARCSEC, seed))
+        d = diagnose(p, u, SIGMA)
+        sig = [t for t in d.tests["harmonics"] if t.significant]
+        fired += bool(sig) and all(t.detail["joint"] == "theta2" for t in sig)
+        best = min(d.tests["harmonics"], key=lambda t: t.p)
+        if best.subject == "theta2 harmonic 5":
+            named += 1
+            assert best.detail["amplitude_arcsec"] == pytest.approx(4.0, rel=0.4)
+            warning = d.warnings
+    assert fired >= 19 and named >= 14
+    assert any("harmonic 5 of theta2" in w and "rpy:encoder5" in w for w in warning)
+
+
+def test_the_encoder_term_removes_the_harmonic_it_models():
+    s, nominal = _touches(7)
+    q = _with_harmonic(s, 2, 2, 3 * ARCSEC, 0.3)
+    model = "rpy:encoder2"
+    m = get_model(model)
+    p, u = _fit(s, m.nominal(nominal), q, model=model)
+    d = diagnose(p, u, SIGMA, harmonics=8)
+    assert {t.detail["harmonic"] for t in d.tests["harmonics"]} == set(range(3, 9))
+    assert not d.fired("harmonics")
+
+
+@pytest.mark.parametrize(("creep_arcsec", "interleaved"), [(10.0, False), (4.0, True)])
+def test_a_drift_during_the_session_is_found(creep_arcsec, interleaved):
+    """Joint 1's zero creeps linearly over the session. Probed sphere after sphere, each
+    sphere's centre absorbs the creep between spheres and only the part within one sphere
+    shows (10 arcsec over the session is found); with the spheres' touches interleaved
+    4 arcsec is."""
+    hits = 0
+    for seed in range(20):
+        s, nominal = _touches(200 + seed)
+        if interleaved:
+            o = np.random.default_rng(seed).permutation(len(s.data))
+            s = replace(s, data=ProbeData(s.data.labels[o], s.data.joints[o], "<test>"),
+                        true_joints=s.true_joints[o])
+        q = s.data.joints.copy()
+        q[:, 1] += creep_arcsec * ARCSEC * np.linspace(-1, 1, len(q))
+        p, u = _fit(s, nominal, q)
+        hits += diagnose(p, u, SIGMA, harmonics=4).fired("drift")
+    assert hits >= 18
+
+
+def test_a_column_error_is_found():
+    hits = 0
+    for seed in range(20):
+        s, nominal = _touches(300 + seed)
+        q = s.data.joints.copy()
+        d0 = s.true_joints[:, 0]
+        x = (d0 - 0.2) / 0.2
+        q[:, 0] += 15e-6 * (1.5 * x**2 - 0.5)  # a scale error curved along the travel
+        p, u = _fit(s, nominal, q)
+        hits += diagnose(p, u, SIGMA, harmonics=4).fired("column")
+    assert hits >= 18
+
+
+def test_without_a_stated_noise_only_the_f_tests_run():
+    s, nominal = _touches(11)
+    p, u = _fit(s, nominal, _with_harmonic(s, 2, 5, 4 * ARCSEC, 1.0))
+    d = diagnose(p, u, None)
+    assert d.tests["chi2"] == [] and d.rms_ratio is None and d.fired("harmonics")
+    assert d.to_json()["warnings"] == d.warnings
+
+
+def test_linearised_leave_one_out_equals_exact_refits_to_first_order():
+    """Exact refits (least squares in the same whitened metric) against the SMW formula."""
+    s, nominal = _touches(3, per_sphere=20)
+    p, u = _fit(s, nominal)
+    p.weights = ResidualSpace(p, u, SIGMA).row_scale.copy()  # fit in the whitened metric
+    u = levenberg_marquardt(p, u).u
+    space = ResidualSpace(p, u, SIGMA)
+
+    def refit(sub, u0):
+        sub.weights = ResidualSpace(sub, u0, SIGMA).row_scale.copy()
+        return levenberg_marquardt(sub, u0, ftol=1e-15, xtol=1e-15).u
+
+    deleted = exact_deleted(space, refit)
+    lin = diagnose(p, u, SIGMA).tests["artifacts"]
+    assert len(deleted) == 4 == len(lin)
+    for g, t in zip(space.groups, lin, strict=True):
+        e, U = space.e[g.rows], space.U[g.rows]
+        smw = e + U @ np.linalg.solve(np.eye(U.shape[1]) - U.T @ U, U.T @ e)
+        assert np.linalg.norm(deleted[g.labels] - smw) < 1e-3 * np.linalg.norm(smw)
+        assert t.detail["loo_rms_um"] > t.detail["fit_rms_um"]  # deleting costs the fit
