@@ -297,3 +297,36 @@ def test_joints_csv_force_columns_round_trip(tmp_path):
     path.write_text("d0_mm,theta1_rad,theta2_rad,theta3_rad,fx_n\n1,2,3,4,5\n")
     with pytest.raises(ArmcalError, match="fy_n"):
         read_joints_csv(path, forces=True)
+
+
+def test_calibrate_writes_and_prints_the_diagnostics(tmp_path, noisy_set, capsys):
+    """In span: an empty warnings list; with an unmodelled harmonic on theta2: one line
+    naming it, printed as 'warning: ...' and in the file; --diagnostics off and exact."""
+    from armcal.calib.io.data import ProbeData
+    from armcal.sim.synthetic import ARCSEC
+
+    args = ["--model", "rpy", "--sphere-radius-mm", 12.5, "--reading-noise-arcsec", 1.0]
+    clean = tmp_path / "clean.csv"
+    write_probe_csv(clean, noisy_set.data)
+    code, _, err = run(["calibrate", clean, *args, "--out", tmp_path / "a.json"], capsys)
+    d = json.loads((tmp_path / "a.json").read_text())["diagnostics"]
+    assert code == 0 and d["warnings"] == [] and "warning:" not in err
+    assert d["noise_source"] == "--reading-noise-arcsec" and d["mode"] == "linear"
+    q = noisy_set.data.joints.copy()
+    q[:, 2] += 4 * ARCSEC * np.sin(6 * noisy_set.true_joints[:, 2] + 0.4)
+    bad = tmp_path / "bad.csv"
+    write_probe_csv(bad, ProbeData(noisy_set.data.labels, q, "x"))
+    code, _, err = run(["calibrate", bad, *args, "--out", tmp_path / "b.json"], capsys)
+    d = json.loads((tmp_path / "b.json").read_text())["diagnostics"]
+    printed = [line[len("warning: "):] for line in err.splitlines()
+               if line.startswith("warning: ")]
+    assert code == 0 and printed == d["warnings"]
+    assert any("harmonic 6 of theta2" in w and "try rpy:encoder6" in w for w in printed)
+    code, _, err = run(["calibrate", bad, *args, "--diagnostics", "off", "--out",
+                        tmp_path / "c.json"], capsys)
+    assert code == 0 and "diagnostics" not in json.loads((tmp_path / "c.json").read_text())
+    code, out, err = run(["identify", bad, *args, "--diagnostics", "exact", "--json"],
+                         capsys)
+    d = json.loads(out)["diagnostics"]
+    assert code == 0 and d["mode"] == "exact" and len(d["tests"]["artifacts"]) == 4
+    assert any("harmonic 6 of theta2" in w for w in d["warnings"])

@@ -31,3 +31,14 @@ def percentile_ci(samples: tuple, statistic, paired: bool, n_resamples: int = 20
                    n_resamples=n_resamples, method="percentile",
                    rng=np.random.default_rng(0)).confidence_interval
     return float(ci.low), float(ci.high)
+
+
+def proportion_ci(k: int, n: int) -> tuple[float, float]:
+    """(lo, hi): the 95 % Wilson score interval of a proportion k / n (NaN for n = 0)."""
+    if n <= 0:
+        return math.nan, math.nan
+    z = float(stats.norm.ppf(0.975))
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
