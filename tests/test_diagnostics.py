@@ -16,6 +16,7 @@ from armcal.calib.io.data import ProbeData
 from armcal.calib.problem.artifacts import ArtifactSet
 from armcal.calib.problem.residuals import Problem
 from armcal.calib.solvers.lm import levenberg_marquardt
+from armcal.calib.terms.compliance import joint_ops
 from armcal.calib.units import ARCSEC
 from armcal.models import joint_ranges, nominal_parameters
 from armcal.sim.synthetic import DEFAULT_CENTRES, perturb, sphere_touches
@@ -172,3 +173,26 @@ def test_linearised_leave_one_out_equals_exact_refits_to_first_order():
         smw = e + U @ np.linalg.solve(np.eye(U.shape[1]) - U.T @ U, U.T @ e)
         assert np.linalg.norm(deleted[g.labels] - smw) < 1e-3 * np.linalg.norm(smw)
         assert t.detail["loo_rms_um"] > t.detail["fit_rms_um"]  # deleting costs the fit
+
+
+def test_a_mount_tilting_under_the_arms_weight_is_found():
+    """The arm tilts about its column's foot in proportion to its weight's moment (masses at
+    the elbow, the wrist and the probe): readings of the arm that touched the spheres."""
+    model = get_model("rpy")
+    hits = 0
+    for seed in range(20):
+        s, nominal = _touches(400 + seed)
+        q = s.true_joints
+        _, origins, tips = model.chain.poses_after(s.true_params, q, joint_ops(model.chain)[2:])
+        moment = sum(m * np.cross(x, [0.0, 0.0, -9.81]) for m, x in
+                     zip((0.6, 0.45), origins, strict=True)) + 0.15 * np.cross(
+                         tips, [0.0, 0.0, -9.81])
+        tilt = moment / 5e4  # [rad]: a soft mount, 5e4 N m/rad (about 40 um at the probe)
+        shift = np.cross(tilt, tips - [0.0, 0.0, -0.3])
+        _, Jq = model.jacobian_joints(s.true_params, q)
+        dq = np.linalg.solve(Jq[:, :, 1:], -shift[..., None])[..., 0]  # the arm that touched
+        meas = s.data.joints.copy()
+        meas[:, 1:] += dq
+        p, u = _fit(s, nominal, meas)
+        hits += diagnose(p, u, SIGMA, harmonics=4).fired("mount")
+    assert hits >= 18

@@ -15,13 +15,20 @@ own family-wise level ``level`` (Holm's step-down correction over the family's t
 - ``column`` -- per prismatic joint: a reading error and a small rigid motion of the arm
   that vary smoothly with the joint's travel (Legendre polynomials 1..3 and 1..2 of the
   normalised travel): F-test; names a column error (tilt, scale, straightness).
-- ``drift`` -- the same kind of columns against the touch order (time): zero drift of every
-  joint, length drift of every link (the link's length parameters times themselves), a rigid
-  drift of the arm; F-test; names a change during the session (temperature, mount).
+- ``drift`` -- changes against the touch order (time), four candidates: the lengths growing
+  together (a uniform thermal growth), each link's length (its length parameters times
+  themselves), each joint's zero creeping, the arm moving against the artifacts; F-tests;
+  names a change during the session.
+- ``mount`` -- the arm tilting under its own weight's moment about its base (the moments of
+  weights at the joints' origins and the probe, about a pivot on the base's axis); F-test;
+  names a compliant mount or column.
 - ``artifacts`` -- leave one artifact out (its group: a sphere, a ball bar's two spheres, a
   fixed point): the linearised deleted residuals of its rows (Sherman-Morrison-Woodbury on its
   block of the hat matrix) and the F-test of a mean shift of those rows, (q_a, dof - q_a);
   names an artifact the others do not agree with. ``mode="exact"`` refits without it.
+
+Harmonics, column, drift and mount are selected forward together (:func:`select`): one
+unmodelled error is reported once, by the candidate that explains it best.
 
 The F-tests need no noise level (they compare the explained part with the rest of the same
 residuals), so they run on data without a stated noise too (then on the fit's own weights).
@@ -48,7 +55,7 @@ LEVEL = 0.05
 HARMONICS = 32
 #: a candidate column whose projection keeps less than this of its norm is in the span
 IN_SPAN = 1e-6
-FAMILIES = ("chi2", "harmonics", "column", "drift", "artifacts")
+FAMILIES = ("chi2", "harmonics", "column", "drift", "mount", "artifacts")
 #: 1 - leverage below which an artifact alone determines a direction (not cross-validated)
 LEVERAGE_ONE = 1e-6
 
@@ -294,8 +301,10 @@ def column_candidates(space: ResidualSpace) -> list[Candidate]:
 
 
 def drift_candidates(space: ResidualSpace) -> list[Candidate]:
-    """Zero drift of every joint, length drift of every link, rigid drift, against the touch
-    order (the data's row order)."""
+    """Changes against the touch order (the data's row order, normalised to [-1, 1]), one
+    candidate each: the arm's lengths growing together (every length parameter times itself,
+    and the travel scale: a uniform thermal growth), each link's length on its own, each
+    joint's zero creeping, and the whole arm moving against the artifacts."""
     p = space.problem
     t = _normalised(np.arange(len(p.data), dtype=float))[:, None]
     _, Jp = p._jacobian_params(space.params)
@@ -305,9 +314,36 @@ def drift_candidates(space: ResidualSpace) -> list[Candidate]:
                           if par.kind == "length" and par.joint == j) for j in links], axis=2)
     prism = [j for j, k in enumerate(joint_kinds(p)) if k == "prismatic"]
     travel = space.joint_jacobian[:, :, prism] * p.data.joints[:, None, prism]
-    V = np.concatenate([space.joint_jacobian, scale, travel, _rigid(space.tips)], axis=2)
-    return [Candidate("drift", "touch order",
-                      space.whiten(space.touch_columns(_modulated(V, t))))]
+    growth = np.concatenate([scale, travel], axis=2)
+    parts = (("growth", "lengths growing together", growth.sum(axis=2, keepdims=True)),
+             ("link growth", "each link's length", growth),
+             ("zero creep", "each joint's zero", space.joint_jacobian),
+             ("arm drift", "the arm against the artifacts", _rigid(space.tips)))
+    return [Candidate("drift", subject, space.whiten(space.touch_columns(_modulated(V, t))),
+                      {"what": what}) for subject, what, V in parts]
+
+
+def mount_candidates(space: ResidualSpace) -> list[Candidate]:
+    """The arm tilting under its own weight's moment about its base (a compliant mount or
+    column): the tilt is proportional to the moment, a sum of the moments of weights at the
+    moving joints' origins and the probe (unknown masses), about a pivot on the base's axis
+    (unknown height); gravity along the model's loads, else -z of the base."""
+    p = space.problem
+    base = p.model.base
+    from ..terms.compliance import joint_ops
+
+    kinds = joint_kinds(p)
+    ops = [k for j, k in enumerate(joint_ops(base.chain)) if kinds[j] == "revolute"]
+    _, origins, tips = base.chain.poses_after(space.params[: base.n_params], p.data.joints, ops)
+    loads = p.model.loads
+    g = np.array([0.0, 0.0, -1.0]) if loads is None else np.asarray(loads.gravity, float)
+    g = g / max(np.linalg.norm(g), 1e-300)
+    cols = []
+    for X in [*origins, tips]:
+        omega = np.cross(X, g)  # (N, 3): the tilt per unit weight at X, up to the stiffness
+        cols += [np.cross(omega, tips), np.cross(omega, np.array([0.0, 0.0, 1.0]))]
+    V = np.stack(cols, axis=2)
+    return [Candidate("mount", "weight moment", space.whiten(space.touch_columns(V)))]
 
 
 def artifact_tests(space: ResidualSpace, deleted=None) -> list[HypothesisTest]:
@@ -364,7 +400,8 @@ def diagnose(problem: Problem, u: np.ndarray, joint_sigma=None, *, level: float 
     tests = {"chi2": holm(chi2_test(space), level)}
     found, space = select(space, {"harmonics": harmonic_candidates(space, harmonics),
                                   "column": column_candidates(space),
-                                  "drift": drift_candidates(space)}, level)
+                                  "drift": drift_candidates(space),
+                                  "mount": mount_candidates(space)}, level)
     tests.update(found)
     deleted = None if refit is None else exact_deleted(space, refit)
     tests["artifacts"] = holm(artifact_tests(space, deleted), level)
@@ -383,6 +420,18 @@ def _spec_with_harmonics(problem: Problem, k: int) -> str:
     m = problem.model
     terms = [t for t in m.terms if not t.startswith("encoder")] + [f"encoder{k}"]
     return f"{m.base.name}:{','.join(sorted(terms))}"
+
+
+#: what to try for each drift found
+DRIFT_ADVICE = {
+    "growth": "thermal growth? let the arm reach a steady temperature or compensate it, and "
+              "re-probe a reference artifact at the start and the end",
+    "link growth": "thermal growth of a link? let the arm reach a steady temperature, and "
+                   "re-probe a reference artifact at the start and the end",
+    "zero creep": "an encoder or its mounting creeps: let the arm settle, re-probe a "
+                  "reference artifact at the start and the end",
+    "arm drift": "the arm or the artifacts moved: check the mount and the fixtures",
+}
 
 
 def warnings(problem: Problem, tests: dict) -> list[str]:
@@ -422,10 +471,18 @@ def warnings(problem: Problem, tests: dict) -> list[str]:
                        f"the model lacks a column error; {what}")
     for t in tests.get("drift", []):
         if t.significant:
-            out.append(f"residuals drift with the touch order (F = {t.statistic:.3g} on "
-                       f"{t.dof[0]} and {t.dof[1]} dof, p = {_p(t.p)}): the arm changed during "
-                       "the session (temperature, mount, settling); let it reach a steady "
-                       "temperature and re-probe a reference artifact at the start and end")
+            what = DRIFT_ADVICE.get(t.subject, "")
+            out.append(f"residuals drift with the touch order: {t.detail['what']} "
+                       f"(F = {t.statistic:.3g} on {t.dof[0]} and {t.dof[1]} dof, p = "
+                       f"{_p(t.p)}): the arm changed during the session; {what}")
+    for t in tests.get("mount", []):
+        if t.significant:
+            what = ("stiffen the mount (a base plate or magnetic base on a granite plate)"
+                    if problem.model.compliance else
+                    "stiffen the mount, or the links bend (try a model with :compliance)")
+            out.append(f"residuals follow the moment of the arm's weight about its base "
+                       f"(F = {t.statistic:.3g} on {t.dof[0]} and {t.dof[1]} dof, p = "
+                       f"{_p(t.p)}): the mount or column tilts under the arm; {what}")
     for t in tests.get("artifacts", []):
         if t.significant:
             d = t.detail
