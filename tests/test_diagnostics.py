@@ -3,6 +3,7 @@ the linearised leave-one-artifact-out against exact refits (kinematic-only touch
 
 import functools
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -196,3 +197,65 @@ def test_a_mount_tilting_under_the_arms_weight_is_found():
         p, u = _fit(s, nominal, meas)
         hits += diagnose(p, u, SIGMA, harmonics=4).fired("mount")
     assert hits >= 18
+
+
+@functools.cache
+def _panda_sockets():
+    """A perturbed Panda (rpy of its URDF chain) holding its ball in 6 sockets (three pairs
+    50 mm apart), 20 postures each, and 60 postures seen by a laser tracker."""
+    from armcal.models.arms import load_arm
+    from armcal.sim.synthetic import perturb_model, point_touches
+
+    arm = load_arm(str(Path(__file__).resolve().parents[1]
+                       / "scenarios/data/mukca/urdf/panda.urdf"), "ball_link")
+    m = get_model("rpy", arm)
+    rng = np.random.default_rng(5)
+    truth = perturb_model(m, m.nominal_params, rng)
+    sockets = np.array([[0.5, 0.0, 0.2], [0.5, 0.05, 0.2], [0.4, -0.3, 0.1],
+                        [0.45, -0.3, 0.1], [0.3, 0.4, 0.3], [0.3, 0.45, 0.3]])
+    s = point_touches(m, truth, sockets, 20, rng, arm.ranges)
+    q_trk = rng.uniform(0.6 * arm.ranges[:, 0], 0.6 * arm.ranges[:, 1], (60, arm.n_joints))
+    return m, truth, s, q_trk
+
+
+def _panda_problem(seed: int, harmonic: float = 0.0):
+    """The Panda's touches with fresh noise: 1 arcsec per joint, the tracker 5 um; an
+    optional unmodelled harmonic 3 of joint 4 [rad]."""
+    m, truth, s, q_trk = _panda_sockets()
+    rng = np.random.default_rng(seed)
+    q = np.concatenate([s.true_joints, q_trk])
+    meas = np.full((len(q), 3), np.nan)
+    meas[len(s.true_joints):] = m.tips(truth, q_trk) + 5e-6 * rng.normal(size=(len(q_trk), 3))
+    sigma = np.full(len(q), 1e-9)
+    sigma[len(s.true_joints):] = 5e-6
+    readings = q + ARCSEC * rng.normal(size=q.shape)
+    readings[:, 3] += harmonic * np.sin(3 * q[:, 3] + 0.7)
+    labels = np.array(list(s.data.labels) + ["tracker"] * len(q_trk), dtype=object)
+    labs = s.labels
+    arts = ArtifactSet({}, tuple((labs[2 * i], labs[2 * i + 1], 0.05) for i in range(3)),
+                       labs, externals=("tracker",))
+    data = ProbeData(labels, readings, "<panda>", sigma, meas)
+    p = Problem(m, data, arts, m.nominal_params)
+    return p, levenberg_marquardt(p).u, np.full(m.n_joints, ARCSEC)
+
+
+def test_diagnostics_on_a_general_arm_with_points_lengths_and_an_instrument():
+    """A 7-joint chain, fixed points with lengths between them and tracker points with their
+    registration: groups per socket pair and for the tracker, chi2 calibrated, false alarms
+    rare; an unmodelled 20-arcsec harmonic 3 of panda_joint4 is named."""
+    p, u, js = _panda_problem(0)
+    d = diagnose(p, u, js, harmonics=8)
+    names = {t.subject for t in d.tests["artifacts"]}
+    assert "tracker" in names and len(names) == 4  # three socket pairs and the tracker
+    rss = []
+    fired = 0
+    for seed in range(12):
+        p, u, js = _panda_problem(seed)
+        d = diagnose(p, u, js, harmonics=8)
+        rss.append(d.tests["chi2"][0].statistic / d.dof)
+        fired += bool(d.warnings)
+    assert abs(np.mean(rss) - 1) < 0.05 and fired <= 4
+    p, u, js = _panda_problem(99, harmonic=20 * ARCSEC)
+    d = diagnose(p, u, js, harmonics=8)
+    best = min(d.tests["harmonics"], key=lambda t: t.p)
+    assert best.significant and best.subject == "panda_joint4 harmonic 3"

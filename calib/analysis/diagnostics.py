@@ -45,7 +45,7 @@ from scipy import stats
 
 from ..kinematics.chain import TRANS
 from ..problem.residuals import Problem
-from ..terms.model import MAX_HARMONIC
+from ..terms.model import MAX_HARMONIC, MAX_HARMONIC_GENERAL
 from ..units import ARCSEC
 from .residual_space import ResidualSpace
 
@@ -152,15 +152,22 @@ def f_test_projected(space: ResidualSpace, Xw: np.ndarray, Xt: np.ndarray):
 
 
 def joint_kinds(problem: Problem) -> list[str]:
-    """'prismatic' or 'revolute' per joint, from the op each joint drives."""
+    """'prismatic' or 'revolute' per joint (the model's, else from the op each joint
+    drives)."""
+    kinds = getattr(problem.model.base, "joint_kinds", None)
+    if kinds:
+        return list(kinds)
     chain = problem.model.base.chain
-    kinds = {o.joint: ("prismatic" if o.kind == TRANS else "revolute")
-             for o in chain.ops if o.joint >= 0}
-    return [kinds[j] for j in range(chain.n_joints)]
+    ops = {o.joint: ("prismatic" if o.kind == TRANS else "revolute")
+           for o in chain.ops if o.joint >= 0}
+    return [ops[j] for j in range(chain.n_joints)]
 
 
 def joint_names(problem: Problem) -> list[str]:
-    """The joints' names: d{j} (prismatic), theta{j} (revolute)."""
+    """The joints' names (the model's, else d{j} / theta{j})."""
+    names = getattr(problem.model.base, "joint_names", None)
+    if names:
+        return list(names)
     return [("d" if k == "prismatic" else "theta") + str(j)
             for j, k in enumerate(joint_kinds(problem))]
 
@@ -453,10 +460,11 @@ def warnings(problem: Problem, tests: dict) -> list[str]:
         need = max(ks)
         also = f"; also {', '.join(str(k) for k in ks if k != top.detail['harmonic'])}" \
             if len(ks) > 1 else ""
-        what = f"try {_spec_with_harmonics(problem, min(need, MAX_HARMONIC))}"
-        if need > MAX_HARMONIC:
-            what += (f" and an error map of this encoder (the encoder terms stop at "
-                     f"{MAX_HARMONIC})")
+        most = MAX_HARMONIC if getattr(problem.model, "arm", None) is None else \
+            MAX_HARMONIC_GENERAL
+        what = f"try {_spec_with_harmonics(problem, min(need, most))}"
+        if need > most:
+            what += f" and an error map of this encoder (the encoder terms stop at {most})"
         out.append(f"residuals show harmonic {top.detail['harmonic']} of {joint} "
                    f"({top.detail['amplitude_arcsec']:.2g}\", p = {_p(top.p)}{also}): "
                    f"the model lacks it; {what}")
@@ -477,9 +485,11 @@ def warnings(problem: Problem, tests: dict) -> list[str]:
                        f"{_p(t.p)}): the arm changed during the session; {what}")
     for t in tests.get("mount", []):
         if t.significant:
+            loaded = problem.model.compliance or "elastic" in problem.model.terms
+            term = "compliance" if getattr(problem.model, "arm", None) is None else "elastic"
             what = ("stiffen the mount (a base plate or magnetic base on a granite plate)"
-                    if problem.model.compliance else
-                    "stiffen the mount, or the links bend (try a model with :compliance)")
+                    if loaded else f"stiffen the mount, or the arm bends under its weight "
+                                   f"(try a model with :{term})")
             out.append(f"residuals follow the moment of the arm's weight about its base "
                        f"(F = {t.statistic:.3g} on {t.dof[0]} and {t.dof[1]} dof, p = "
                        f"{_p(t.p)}): the mount or column tilts under the arm; {what}")

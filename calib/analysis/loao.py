@@ -12,11 +12,11 @@ is least squares in the same metric (``tests/test_diagnostics.py``).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from ..errors import ArmcalError
-from ..io.data import ProbeData
-from ..problem.artifacts import ArtifactSet
 from ..problem.residuals import Problem
 from .residual_space import ResidualSpace
 
@@ -31,12 +31,20 @@ def without(problem: Problem, labels) -> Problem:
     free mask and noise)."""
     drop = set(labels)
     keep = np.array([lab not in drop for lab in problem.data.labels])
-    data = ProbeData(problem.data.labels[keep], problem.data.joints[keep],
-                     f"{problem.data.source} without {'+'.join(sorted(drop))}")
+    d = problem.data
+    data = replace(d, labels=d.labels[keep], joints=d.joints[keep],
+                   source=f"{d.source} without {'+'.join(sorted(drop))}",
+                   sigma=None if getattr(d, "sigma", None) is None else d.sigma[keep],
+                   measured=None if getattr(d, "measured", None) is None else d.measured[keep])
     a = problem.artifacts
-    arts = ArtifactSet({k: v for k, v in a.spheres.items() if k not in drop},
-                       tuple(x for x in a.lengths if x[0] not in drop and x[1] not in drop),
-                       tuple(x for x in a.points if x not in drop), a.fit_radius, a.source)
+    kept = [k for k, x in enumerate(a.lengths) if x[0] not in drop and x[1] not in drop]
+    sigmas = getattr(a, "length_sigmas", ())
+    arts = replace(a, spheres={k: v for k, v in a.spheres.items() if k not in drop},
+                   lengths=tuple(a.lengths[k] for k in kept),
+                   points=tuple(x for x in a.points if x not in drop),
+                   externals=tuple(x for x in getattr(a, "externals", ()) if x not in drop),
+                   length_sigmas=tuple(sigmas[k] for k in kept) if sigmas else (),
+                   articulations={})
     return Problem(problem.model, data, arts, problem.nominal, problem.free,
                    problem.joint_sigma, problem.length_sigma)
 
@@ -49,15 +57,8 @@ def _local_columns(problem: Problem, labels) -> np.ndarray:
 
 def _group_rows(space: ResidualSpace, labels) -> np.ndarray:
     """The problem's residual rows of the group's touches and lengths."""
-    p = space.problem
-    ns, nl = len(p.sphere_rows), len(p.length_values)
-    lab = p.data.labels
-    rows = [i for i in range(ns) if lab[p.sphere_rows[i]] in labels]
-    rows += [ns + k for k, (a, _) in enumerate(p.length_pairs)
-             if p.sphere_labels[a] in labels]
-    rows += [ns + nl + 3 * k + c for k in range(len(p.point_rows))
-             if lab[p.point_rows[k]] in labels for c in range(3)]
-    return np.array(rows, dtype=int)
+    g = next(g for g in space.groups if g.labels == tuple(labels))
+    return np.sort(np.concatenate([space.kept[g.rows], g.constraints]))
 
 
 def refit_group(space: ResidualSpace, labels, refit) -> np.ndarray:
@@ -68,18 +69,32 @@ def refit_group(space: ResidualSpace, labels, refit) -> np.ndarray:
     params, centres, points, radii = p.split(u)
     keep_s = [k for k, lab in enumerate(p.sphere_labels) if lab not in labels]
     keep_p = [k for k, lab in enumerate(p.point_labels) if lab not in labels]
+    reg = _registrations(p, u)
+    keep_e = [k for k, lab in enumerate(getattr(p, "external_labels", ())) if lab not in labels]
+    extra = {} if reg is None else {"registrations": reg[keep_e]}
     u0 = sub.pack(params, centres[keep_s], points[keep_p],
-                  radii[0] if p.fit_radius else None)
+                  radii[0] if p.fit_radius else None, **extra)
     u_sub = np.asarray(refit(sub, u0), dtype=float)
     sp, sc, spt, sr = sub.split(u_sub)
     centres, points = centres.copy(), points.copy()
     centres[keep_s], points[keep_p] = sc, spt
-    full = p.pack(sp, centres, points, sr[0] if p.fit_radius and len(sr) else None)
+    if reg is not None:
+        reg = reg.copy()
+        reg[keep_e] = _registrations(sub, u_sub)
+        extra = {"registrations": reg}
+    full = p.pack(sp, centres, points, sr[0] if p.fit_radius and len(sr) else None, **extra)
     full = _fit_locals(space, full, labels)
     r = p.raw_residuals(full)[:, None]
     d = space.whiten(r)[:, 0]
     g = next(g for g in space.groups if g.labels == tuple(labels))
     return d[g.rows]
+
+
+def _registrations(problem: Problem, u: np.ndarray):
+    """(F, 6) the external instruments' registrations of ``u``, None when there are none."""
+    if not getattr(problem, "external_labels", None):
+        return None
+    return problem.registrations(u)
 
 
 def _fit_locals(space: ResidualSpace, u: np.ndarray, labels) -> np.ndarray:
