@@ -259,3 +259,32 @@ def test_diagnostics_on_a_general_arm_with_points_lengths_and_an_instrument():
     d = diagnose(p, u, js, harmonics=8)
     best = min(d.tests["harmonics"], key=lambda t: t.p)
     assert best.significant and best.subject == "panda_joint4 harmonic 3"
+
+
+def test_artifact_groups_and_the_block_path(monkeypatch):
+    """One group per artifact (a fixed point's three rows per touch together), and the same
+    projected residuals whether the Jacobian is dense or in blocks."""
+    import armcal.calib.analysis.residual_space as rs
+    from armcal.sim.synthetic import point_touches
+
+    s, nominal = _touches(5)
+    model = get_model("rpy")
+    pts = point_touches(model, s.true_params, np.array([[0.3, 0.1, 0.05]]), 12,
+                        np.random.default_rng(1), joint_ranges(), labels=["cone"])
+    q = np.concatenate([s.data.joints, pts.data.joints])
+    labels = np.concatenate([s.data.labels, pts.data.labels])
+    arts = ArtifactSet({lab: 0.0155 for lab in s.data.label_names()}, points=("cone",))
+    p = Problem(model, ProbeData(labels, q, "<mixed>"), arts, nominal)
+    u = levenberg_marquardt(p).u
+    space = ResidualSpace(p, u, SIGMA)
+    assert sorted(g.labels for g in space.groups) == [("S0",), ("S1",), ("S2",), ("S3",),
+                                                      ("cone",)]
+    cone = next(g for g in space.groups if g.labels == ("cone",))
+    assert len(cone.rows) == 36 and cone.Q.shape[1] == 3
+    s2, _ = _touches(6)
+    p2, u2 = _fit(s2, nominal)
+    dense = ResidualSpace(p2, u2, SIGMA)
+    monkeypatch.setattr(rs, "use_blocks", lambda problem: True)
+    blocks = ResidualSpace(p2, u2, SIGMA)
+    assert blocks.dof == dense.dof
+    assert np.allclose(blocks.e, dense.e, rtol=0, atol=1e-9 * np.abs(dense.e).max())

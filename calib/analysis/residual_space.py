@@ -187,12 +187,25 @@ class ResidualSpace:
         _, J = p._raw(self.u, True)
         gcols = global_columns(p)
         local = np.setdiff1d(np.arange(p.n_unknowns), gcols)
-        nz = scipy.sparse.csr_matrix((J[:, local] != 0).astype(float))
-        n_comp, comp = scipy.sparse.csgraph.connected_components(nz.T @ nz, directed=False)
+        # local columns are linked by a row group they share (a one-row residual, or the
+        # three rows of a 3-row touch) and by their artifact label
+        ns, nl, _, _ = self._layout()
+        group_of_row = np.arange(p.n_residuals)
+        group_of_row[ns + nl:] = ns + nl + (group_of_row[ns + nl:] - ns - nl) // 3
+        hit = scipy.sparse.csr_matrix((J[:, local] != 0).astype(float)).tocoo()
+        rg = scipy.sparse.csr_matrix((hit.data, (group_of_row[hit.row], hit.col)),
+                                     shape=(p.n_residuals, len(local)))
+        label = [_labels(names, [c]) for c in local]
+        nxt = [k for k in range(len(local) - 1) if label[k] == label[k + 1]]
+        same = scipy.sparse.csr_matrix((np.ones(len(nxt)), (nxt, [k + 1 for k in nxt])),
+                                       shape=(len(local), len(local)))
+        graph = (rg.T @ rg) + same
+        n_comp, comp = scipy.sparse.csgraph.connected_components(graph, directed=False)
         blocks = []
         for c in range(n_comp):
             cols = local[comp == c]
-            rows = np.flatnonzero(np.any(J[:, cols] != 0, axis=1))
+            touched = np.any(J[:, cols] != 0, axis=1)
+            rows = np.flatnonzero(np.isin(group_of_row, group_of_row[touched]))
             blocks.append((_labels(names, cols), rows, cols, J[np.ix_(rows, cols)]))
         return J[:, gcols], blocks
 
