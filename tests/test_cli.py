@@ -325,6 +325,13 @@ def test_calibrate_writes_and_prints_the_diagnostics(tmp_path, noisy_set, capsys
     code, _, err = run(["calibrate", bad, *args, "--diagnostics", "off", "--out",
                         tmp_path / "c.json"], capsys)
     assert code == 0 and "diagnostics" not in json.loads((tmp_path / "c.json").read_text())
+    code, _, err = run(["calibrate", bad, *args, "--diagnostics-level", 0.01, "--quiet",
+                        "--out", tmp_path / "d.json"], capsys)
+    assert code == 0 and json.loads((tmp_path / "d.json").read_text())["diagnostics"][
+        "level"] == 0.01
+    code, _, err = run(["calibrate", bad, *args, "--diagnostics-level", 0.9, "--out",
+                        tmp_path / "e.json"], capsys)
+    assert code == 2 and not (tmp_path / "e.json").exists()
     code, out, err = run(["identify", bad, *args, "--diagnostics", "exact", "--json"],
                          capsys)
     d = json.loads(out)["diagnostics"]

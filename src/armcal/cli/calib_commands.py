@@ -178,7 +178,8 @@ def run_diagnostics(args, problem: Problem, u: np.ndarray, method: str = "lm",
         def refit(sub, u0):
             return calibrate(sub, method, u0, seed=getattr(args, "seed", 0),
                              **(options or {})).u
-    return diagnose(problem, u, sigma, refit=refit)
+    return diagnose(problem, u, sigma, refit=refit,
+                    level=getattr(args, "diagnostics_level", 0.05))
 
 
 def diagnostics_json(args, diag) -> dict:

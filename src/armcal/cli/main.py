@@ -42,6 +42,10 @@ def _add_diagnostics_arg(p: argparse.ArgumentParser, note: str = "") -> None:
                    help="model-adequacy diagnostics of the fit (docs/calibration.md): "
                         "leave-one-artifact-out linearised (default) or by exact refits, or "
                         "none" + note)
+    p.add_argument("--diagnostics-level", type=number(0, 0.5, lo_open=True), default=0.05,
+                   dest="diagnostics_level",
+                   help="family-wise level of each diagnostic (default 0.05; 0.0083 holds "
+                        "all six together at 5 %%)")
 
 
 def _calibrate_parser(sub) -> None:
