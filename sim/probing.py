@@ -238,13 +238,13 @@ def explicit_candidate(args, posture: Posture, search: dict, where: str) -> np.n
 _PROBER: Prober | None = None
 
 
-def _init_worker(scenario_dict, source, seed):
+def _init_worker(scenario: Scenario, seed: int) -> None:
+    """Pool worker: one BLAS thread, and the prober of the scenario's world (the frozen
+    scenario arrives pickled as it is: nothing is re-read)."""
     for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[v] = "1"
-    from armcal.scenarios.schema import scenario_from_dict
-
     global _PROBER
-    _PROBER = Prober(build_world(scenario_from_dict(scenario_dict, source), seed))
+    _PROBER = Prober(build_world(scenario, seed))
 
 
 def _run_chunk(tasks):
@@ -292,7 +292,8 @@ class SimResult:
     def probes(self):
         from armcal.calib.io.data import ProbeData
 
-        return ProbeData(self.labels, self.measured, f"<simulated {self.world.scenario.name}>")
+        return ProbeData(self.labels, self.measured,
+                         f"{self.world.scenario.source}: simulated touches")
 
     def truth(self) -> dict:
         from .truth import truth_dict
@@ -310,7 +311,7 @@ def simulate_scenario(
     workers = scenario.workers if workers is None else int(workers)
     workers = max(1, min(workers, len(tasks)))
     bar = None
-    if progress:
+    if progress and sys.stderr.isatty():  # a bar on a terminal; a log gets only the lines
         from tqdm import tqdm
 
         bar = tqdm(
@@ -332,7 +333,7 @@ def simulate_scenario(
         chunks = [tasks[i : i + size] for i in range(0, len(tasks), size)]
         ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
         with ctx.Pool(
-            workers, _init_worker, (scenario.to_dict(), scenario.source, world.seed)
+            workers, _init_worker, (scenario, world.seed)
         ) as pool:
             for status, out in pool.imap(_run_chunk, chunks):
                 if status == "error":

@@ -101,7 +101,9 @@ def test_resume_after_a_killed_run(runs):
     d = base / "killed"
     d.mkdir()
     lines = (out["local1"] / "results.jsonl").read_text().splitlines()
-    # one finished case, then a line torn by the kill
+    # the manifest and checksums (written first), one finished case, then a torn line
+    for name in ("suite.json", "checksums.jsonl"):
+        (d / name).write_bytes((out["local1"] / name).read_bytes())
     (d / "results.jsonl").write_text(lines[0] + "\n" + lines[1][: len(lines[1]) // 2])
     s = run_suite(suite, d, workers=1, resume=True, progress=False)
     assert s["skipped"] == 1 and s["ran"] == len(suite.cases) - 1
@@ -140,3 +142,73 @@ def test_report_has_summary_table_and_plots(runs):
         assert f"({name})" in text
     manifest = json.loads((out["local1"] / "suite.json").read_text())
     assert len(manifest["cases"]) == 4
+
+
+def test_a_run_leaves_the_callers_thread_settings_alone(tmp_path, monkeypatch):
+    """The workers get one BLAS/OpenMP thread; the caller's environment is as it was."""
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    one = dict(TINY, seeds=[1], grid={})
+    run_suite(suite_from_dict(one, "one.toml"), tmp_path / "r", progress=False)
+    import os
+
+    assert os.environ["OMP_NUM_THREADS"] == "3" and "OPENBLAS_NUM_THREADS" not in os.environ
+    assert read_results(tmp_path / "r" / "results.jsonl")[0]["status"] == "ok"
+
+
+def test_close_cancels_only_when_asked():
+    import time
+
+    from armcal.evaluation.runs.runner import LocalExecutor
+
+    for cancel in (True, False):
+        ex = LocalExecutor(1)
+        first = ex.submit(time.sleep, 0.5)
+        first.result()  # the worker is up
+        futures = [ex.submit(time.sleep, 0.3) for _ in range(4)]
+        ex.close(cancel=cancel)
+        cancelled = sum(f.cancelled() for f in futures)
+        assert (cancelled >= 2) if cancel else (cancelled == 0 and all(f.done() for f in futures))
+
+
+def test_resume_of_a_run_made_before_the_schema_gained_keys(runs, tmp_path):
+    """suite.json holds each scenario's non-default fields only, so a key the schema gains
+    later (at its default) leaves the manifest, its suite hash and the dataset keys as they
+    were and --resume goes on; a value that does differ changes the hash and is refused."""
+    import shutil
+
+    from armcal.evaluation.runs.results import with_suite_hash
+
+    suite, _, out = runs
+    stored = json.loads((out["local1"] / "suite.json").read_text())
+    assert "planner" not in stored["base_scenario"]  # a section at its defaults: not stored
+    # the same suite with defaults spelled out (what an older file may hold) is the same suite
+    spelled = dict(TINY, overrides={**TINY["overrides"], "planner": {"candidates": 24},
+                                    "errors": {"distribution": "normal"}})
+    same = suite_from_dict(spelled, "tiny.toml")
+    assert with_suite_hash(same.manifest())["suite_hash"] == stored["suite_hash"]
+    assert [c.dataset_key for c in same.cases] == [c.dataset_key for c in suite.cases]
+    d = tmp_path / "older"
+    shutil.copytree(out["local1"], d)
+    lines = (d / "results.jsonl").read_text().splitlines()
+    (d / "results.jsonl").write_text(lines[0] + "\n")
+    s = run_suite(same, d, workers=1, resume=True, progress=False)
+    assert s["skipped"] == 1 and s["ran"] == len(suite.cases) - 1
+    assert _metrics(d) == _metrics(out["local1"])
+    other = suite_from_dict(dict(TINY, overrides={**TINY["overrides"],
+                                                  "encoder": {"read_noise_arcsec": 0.5}}),
+                            "tiny.toml")
+    with pytest.raises(ArmcalError, match="base_scenario"):
+        run_suite(other, d, workers=1, resume=True, progress=False)
+
+
+def test_cases_share_a_dataset_exactly_when_scenario_and_seed_do():
+    """One dataset per (grid point, seed): the models and methods of a grid point and seed
+    share it, any other case has its own."""
+    suite = suite_from_dict(dict(TINY, models=["rpy", "dh"]), "tiny.toml")
+    by_key = {}
+    for c in suite.cases:
+        by_key.setdefault(c.dataset_key, set()).add(
+            (json.dumps(c.axes, sort_keys=True), c.seed))
+    assert all(len(v) == 1 for v in by_key.values())
+    assert len(by_key) == 2 * 2  # grid values x seeds

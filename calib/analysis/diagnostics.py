@@ -41,7 +41,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 from ..kinematics.chain import TRANS
 from ..problem.residuals import Problem
@@ -148,7 +148,7 @@ def f_test_projected(space: ResidualSpace, Xw: np.ndarray, Xt: np.ndarray):
     F = (ss / q) / (rest / (space.dof - q))
     coef = np.zeros(Xw.shape[1])
     coef[keep] = Vt[good].T @ (z / S[good])
-    return F, q, float(stats.f.sf(F, q, space.dof - q)), coef
+    return F, q, float(special.fdtrc(q, space.dof - q, F)), coef
 
 
 def joint_kinds(problem: Problem) -> list[str]:
@@ -264,7 +264,7 @@ def _hypothesis(c: Candidate, space: ResidualSpace, res, significant: bool) -> H
 def chi2_test(space: ResidualSpace) -> list[HypothesisTest]:
     if not space.noise_known or space.dof <= 0:
         return []
-    p = float(stats.chi2.sf(space.rss, space.dof))
+    p = float(special.chdtrc(space.dof, space.rss))
     return [HypothesisTest("chi2", "residuals", space.rss, (space.dof,), p,
                            {"rms_ratio": float(np.sqrt(space.rss / space.dof))})]
 
@@ -373,7 +373,7 @@ def artifact_tests(space: ResidualSpace, deleted=None) -> list[HypothesisTest]:
         if q <= 0 or q >= space.dof:
             continue
         F = (T / q) / (max(space.rss - T, 1e-300) / (space.dof - q))
-        pv = float(stats.f.sf(F, q, space.dof - q))
+        pv = float(special.fdtrc(q, space.dof - q, F))
         fit = space.unwhiten(ea, g.rows)
         loo = space.unwhiten(d, g.rows)
         out.append(HypothesisTest("artifacts", "+".join(g.labels), F, (q, space.dof - q), pv,

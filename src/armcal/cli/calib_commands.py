@@ -161,7 +161,8 @@ def diagnostic_noise(args) -> tuple[np.ndarray | None, str]:
         from armcal.evaluation.scoring.heldout import reading_sigma_of
         from armcal.sim.dataset import read_dataset
 
-        return reading_sigma_of(read_dataset(args.probes).scenario), "the dataset's encoders"
+        return reading_sigma_of(read_dataset(args.probes).scenario_config()), \
+            "the dataset's encoders"
     return None, "not stated"
 
 

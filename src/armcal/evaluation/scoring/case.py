@@ -29,7 +29,6 @@ families ``fired``, each family's smallest p-value ``min_p``, ``rms_ratio`` and 
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -41,7 +40,7 @@ from armcal.calib.analysis.floor import floor, floor_shares, param_covariance
 from armcal.calib.io.atomic import atomic_write_text
 from armcal.calib.io.data import ProbeData
 from armcal.calib.io.joints import read_joints_csv
-from armcal.calib.io.jsonfile import dumps
+from armcal.calib.io.jsonfile import dumps, read_json
 from armcal.calib.io.probes import read_probe_csv, write_probe_csv
 from armcal.calib.kinematics.convert import rpy_plus_from_rpy
 from armcal.calib.kinematics.parameters import from_file, select
@@ -50,22 +49,21 @@ from armcal.calib.problem.artifacts import artifacts_from_dict, read_artifacts
 from armcal.calib.problem.geometry import aligned_errors
 from armcal.calib.problem.residuals import Problem
 from armcal.calib.solvers.calibrators import calibrate
-from armcal.evaluation.reports.pictures import heldout_path, write_heldout_csv
 from armcal.evaluation.runs.suite import Case, method_options
 from armcal.evaluation.scoring.heldout import reading_sigma_of
+from armcal.evaluation.scoring.heldout_errors import heldout_path, write_heldout_csv
 from armcal.evaluation.scoring.terms import case_nominal, extra_metrics, predict
+from armcal.scenarios.schema import Scenario
 
 
-def prepare_dataset(scenario: dict, seed: int, base: str, heldout: int = 300,
+def prepare_dataset(scenario: Scenario, seed: int, base: str, heldout: int = 300,
                     iso: bool = True) -> None:
     """Simulate the case dataset, its held-out set and (optionally) its ISO touches."""
     from armcal.evaluation.scoring.heldout import write_heldout
     from armcal.evaluation.scoring.iso_layout import articulation_gap, iso_touches
-    from armcal.scenarios.schema import scenario_from_dict
     from armcal.sim import simulate_scenario, write_dataset
 
-    sc = scenario_from_dict(scenario, f"suite dataset {base}")
-    res = simulate_scenario(sc, seed, workers=1)
+    res = simulate_scenario(scenario, seed, workers=1)
     if iso:
         data, arts, errors, layout = iso_touches(scenario, seed)
         layout["articulation_gap_deg"] = articulation_gap(data.joints, res.measured)
@@ -97,11 +95,11 @@ def _iso_metrics(model, params, base: str) -> dict:
     out = {f"iso_{k}": v for k, v in res["summary"].items()}
     skipped = [f"{s['label']} ({s['why']})" for s in res["skipped"]]
     if Path(base + ".iso-errors.json").exists():
-        skipped += sorted(json.loads(Path(base + ".iso-errors.json").read_text()))
+        skipped += sorted(read_json(base + ".iso-errors.json"))
     if skipped:
         out["iso_skipped"] = skipped
     if Path(base + ".iso-layout.json").exists():
-        layout = json.loads(Path(base + ".iso-layout.json").read_text())
+        layout = read_json(base + ".iso-layout.json")
         out["iso_clearance_mm"] = layout["closest_touch_to_calibration_mm"]
         out["iso_articulation_gap_deg"] = layout["articulation_gap_deg"]
     return out
@@ -110,7 +108,7 @@ def _iso_metrics(model, params, base: str) -> dict:
 def _case_problem(case: Case, ds, dataset_path: str) -> Problem:
     """The calibration problem of a case: the dataset's touches and artifacts, the model's
     nominal start, the suite's free-parameter mask."""
-    model, x0 = case_nominal(case.model, ds.scenario)
+    model, x0 = case_nominal(case.model, case.scenario)
     name = Path(dataset_path).name  # not the folder: results must not depend on the run's DIR
     arts = artifacts_from_dict(ds.truth["artifacts_input"], f"dataset {name}",
                                fit_radius=bool(case.calibrate.get("fit_radius", False)))
@@ -123,7 +121,7 @@ def _case_problem(case: Case, ds, dataset_path: str) -> Problem:
     return Problem(model, data, arts, x0, free)
 
 
-def _heldout_metrics(problem: Problem, params: np.ndarray, q_h, true_h, f_h) -> dict:
+def heldout_metrics(problem: Problem, params: np.ndarray, q_h, true_h, f_h) -> dict:
     """Held-out error of the calibrated and of the nominal model [um] at joints q_h (N, 4)
     whose true probe centres under the probe forces f_h (N, 3) [N] are true_h (N, 3) [m]."""
     model = problem.model
@@ -134,7 +132,7 @@ def _heldout_metrics(problem: Problem, params: np.ndarray, q_h, true_h, f_h) -> 
             "uncalibrated_rms_um": float(np.sqrt(np.mean(err0**2)) * 1e6)}
 
 
-def _floor_metrics(problem: Problem, u: np.ndarray, scenario: dict, q_h,
+def floor_metrics(problem: Problem, u: np.ndarray, scenario: Scenario, q_h,
                    heldout_rms_um: float) -> dict:
     """The floor at the held-out joints (its two terms), the ratio to it, and the share of
     the parameter term due to the model's column scale / tilt directions."""
@@ -152,7 +150,7 @@ def _floor_metrics(problem: Problem, u: np.ndarray, scenario: dict, q_h,
     return out
 
 
-def case_diagnostics(problem: Problem, u: np.ndarray, scenario: dict) -> dict:
+def case_diagnostics(problem: Problem, u: np.ndarray, scenario: Scenario) -> dict:
     """The fit's diagnostics as a result field (module docstring)."""
     js = reading_sigma_of(scenario)
     d = diagnose(problem, u, js if np.any(js > 0) else None, length_sigma=0.0)
@@ -187,9 +185,10 @@ def score_case(case: Case, dataset_path: str) -> dict:
     options = method_options(case.calibrate, case.method)
     res = calibrate(problem, case.method, seed=case.seed, **options)
     calib_seconds = time.perf_counter() - t
+    problem = res.problem  # as solved: the loads' reference at the solution, the terms' priors
     out = {"n_touches": len(ds), "train_rms_um": res.rms_um}
     q_h, true_h, f_h = read_joints_csv(base + ".heldout.csv", true_tips=True, forces=True)
-    out.update(_heldout_metrics(problem, res.params, q_h, true_h, f_h))
+    out.update(heldout_metrics(problem, res.params, q_h, true_h, f_h))
     # per-point errors, for the report's workspace error maps (DIR/heldout/<case_id>.csv)
     write_heldout_csv(heldout_path(Path(dataset_path).parents[1], case.case_id), q_h, true_h,
                       predict(problem.model, res.params, q_h, f_h))
@@ -197,12 +196,12 @@ def score_case(case: Case, dataset_path: str) -> dict:
                 "evaluations": res.evaluations, "rank": res.rank,
                 "n_unknowns": res.n_unknowns, "history": _downsample(res.history),
                 "calib_seconds": calib_seconds})
-    out.update(_floor_metrics(problem, res.u, ds.scenario, q_h, out["heldout_rms_um"]))
-    out["diagnostics"] = case_diagnostics(problem, res.u, ds.scenario)
+    out.update(floor_metrics(problem, res.u, case.scenario, q_h, out["heldout_rms_um"]))
+    out["diagnostics"] = case_diagnostics(problem, res.u, case.scenario)
     truth = _true_params(problem.model.name, ds.truth, dataset_path)
     if truth is not None:
         out["param_error_id"] = param_error_id(problem, res.u, res.params - truth)
-    if case.score.get("iso", True):
+    if case.score["iso"]:
         out.update(_iso_metrics(problem.model, res.params, base))
     out.update(extra_metrics(case, problem.model, res, problem, base, ds.truth, problem.nominal,
                              method_options(case.calibrate, case.method)))
