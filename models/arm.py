@@ -24,6 +24,7 @@ class Material:
     shear_modulus: float  # [Pa]
     density: float  # [kg/m^3]
     rgba: tuple[float, float, float, float]
+    expansion: float | None = None  # linear thermal expansion [1/K] (None: not given)
 
 
 @dataclass(frozen=True)

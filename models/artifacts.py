@@ -10,6 +10,8 @@ An :class:`ArtifactConfig` placement expands into labelled probe targets:
   row or column is a calibrated length.
 * ``cone``: a conical seat; label = name; all touches put the ball centre at ``centre``
   (a fixed-point artifact: single-point articulation test).
+* ``socket_pair``: two conical seats ``name.a``, ``name.b`` at ``centre -/+ length/2 *
+  direction`` (a ball-in-socket tool such as MUKCa's), their distance a calibrated length.
 
 All SI inside. Obstacles are spheres, capsules and the table half-space.
 """
@@ -112,7 +114,7 @@ def layout(artifacts, ball_radius: float, table_z: float, source: str = "scenari
     """Expand :class:`armcal.scenarios.schema.ArtifactConfig` placements (SI geometry)."""
     b = _LayoutBuilder(ball_radius, table_z)
     add = {"sphere": b.sphere_artifact, "ball_bar": b.ball_bar, "ball_plate": b.ball_plate,
-           "cone": b.cone}
+           "cone": b.cone, "socket_pair": b.socket_pair}
     for i, a in enumerate(artifacts):
         add[a.type](a, f"{source}: artifacts[{i}] ({a.name})")
     return b.finish(source)
@@ -206,17 +208,29 @@ class _LayoutBuilder:
 
     def cone(self, a, where) -> None:
         """A conical seat: every touch puts the ball centre at ``center_mm``."""
+        self.seat(a, a.name, np.asarray(a.center_mm, float) * 1e-3, where)
+
+    def socket_pair(self, a, where) -> None:
+        """Two seats ``name.a``/``name.b`` ``length_mm`` apart, a calibrated length."""
         c = np.asarray(a.center_mm, float) * 1e-3
+        u = _unit(a.direction, f"{where}.direction")
+        half = a.length_mm * 0.5e-3
+        self.seat(a, f"{a.name}.a", c - half * u, where)
+        self.seat(a, f"{a.name}.b", c + half * u, where)
+        self.lengths.append((f"{a.name}.a", f"{a.name}.b", 2 * half))
+
+    def seat(self, a, label, c, where) -> None:
+        """One conical seat of placement ``a`` at ``c`` (3,) [m]: target, obstacles, visual."""
         pole = _unit(a.pole, f"{where}.pole")
         half_angle = np.radians(a.half_angle_deg)
-        self.points.append(PointTarget(a.name, c, pole, half_angle, a.n_points, a.name))
+        self.points.append(PointTarget(label, c, pole, half_angle, a.n_points, a.name))
         rc = 0.025
         top = c - 0.6 * self.ball_radius * pole
         self.obs_c.append([*(top - rc * pole), *(top - (rc + 0.04) * pole), rc])
-        self.parts.append((a.name, "cone", c, pole, half_angle, self.ball_radius, 2 * rc))
+        self.parts.append((label, "cone", c, pole, half_angle, self.ball_radius, 2 * rc))
         stem_r = a.stem_diameter_mm * 0.5e-3
         if stem_r > 0:
-            self._rod(f"{a.name}.stem", top - 0.065 * pole, self._stem_foot(c), stem_r)
+            self._rod(f"{label}.stem", top - 0.065 * pole, self._stem_foot(c), stem_r)
 
     def finish(self, source: str) -> Layout:
         labels = [s.label for s in self.spheres] + [p.label for p in self.points]

@@ -32,13 +32,16 @@ from armcal.calib.io.inputs import read_text
 SCENARIO_DIR = Path(__file__).resolve().parent
 
 
-def _f(default, lo=None, hi=None, choices=None, length=None, doc="", required=False):
+def _f(default, lo=None, hi=None, choices=None, length=None, doc="", required=False,
+       keyed=False):
     """A validated field: numeric range [lo, hi], allowed choices, tuple length; a required
-    field must be given in the file (its default only serves code)."""
+    field must be given in the file (its default only serves code). ``keyed``: a tuple of
+    tables written as one table per key (``[errors.joints.j3]``), the key in each entry's
+    ``joint`` field."""
     return field(
         default=default,
         metadata={"lo": lo, "hi": hi, "choices": choices, "length": length, "doc": doc,
-                  "required": required},
+                  "required": required, "keyed": keyed},
     )
 
 
@@ -56,6 +59,21 @@ class FrameError:
 
 
 @dataclass(frozen=True)
+class JointErrorConfig:
+    """Explicit error of one joint of an arm read from a file (``[errors.joints.<joint>]``,
+    keyed by joint name or index in chain order): its origin (URDF convention) moved by
+    ``xyz_mm`` and turned by ``rpy_deg`` (added to roll, pitch, yaw), its zero offset
+    (``zero_deg`` revolute, ``zero_mm`` prismatic) and a prismatic joint's scale error."""
+
+    joint: str = _f("")
+    xyz_mm: tuple[float, ...] = _f((0.0, 0.0, 0.0), -5.0, 5.0, length=(3, 3))
+    rpy_deg: tuple[float, ...] = _f((0.0, 0.0, 0.0), -1.0, 1.0, length=(3, 3))
+    zero_deg: float = _f(0.0, -1.0, 1.0)
+    zero_mm: float = _f(0.0, -5.0, 5.0)
+    scale_ppm: float = _f(0.0, -10000.0, 10000.0)
+
+
+@dataclass(frozen=True)
 class ErrorsConfig:
     """Injected geometric errors.
 
@@ -65,6 +83,14 @@ class ErrorsConfig:
     and column scale ``column_scale_ppm``. ``mode = "explicit"``: the values of ``frames``
     (four joint frames), ``zeros_deg``, ``column_zero_mm_value``, ``tilt_x_deg``,
     ``tilt_y_deg``, ``scale_ppm`` are used as given. ``mode = "none"``: the nominal arm.
+
+    On an arm read from a file (``Scenario.arm`` not the paper arm) the random sizes apply to
+    every joint: ``angle_deg`` to each origin's roll, pitch and yaw, ``length_mm`` to each
+    origin's x, y, z and the tool point's, ``zero_deg`` / ``column_zero_mm`` to each revolute
+    / prismatic joint's zero and ``column_scale_ppm`` to each prismatic joint's scale (no
+    ``column_tilt_deg``: an axis' direction is its origin's); explicit errors are the
+    ``joints`` tables (:class:`JointErrorConfig`) and ``tool_mm`` (``frames`` and
+    ``zeros_deg`` are the paper arm's).
     """
 
     mode: str = _f("random", choices=("random", "explicit", "none"))
@@ -81,11 +107,34 @@ class ErrorsConfig:
     tilt_x_deg: float = _f(0.0, -1.0, 1.0)
     tilt_y_deg: float = _f(0.0, -1.0, 1.0)
     scale_ppm: float = _f(0.0, -10000.0, 10000.0)
+    joints: tuple[JointErrorConfig, ...] = _f((), length=(0, 64), keyed=True,
+                                              doc="arm files: per-joint explicit errors")
+    tool_mm: tuple[float, ...] = _f((0.0, 0.0, 0.0), -5.0, 5.0, length=(3, 3),
+                                    doc="arm files: explicit error of the tool point")
+
+
+@dataclass(frozen=True)
+class JointComplianceConfig:
+    """One link / joint of an arm read from a file (``[compliance.joints.<joint>]``, keyed by
+    joint name or index): ``rigid`` keeps the link it moves from bending;
+    ``elasticity_urad_per_nm`` replaces the arm file's joint elasticity (negative: the arm
+    file's)."""
+
+    joint: str = _f("")
+    rigid: bool = _f(False)
+    elasticity_urad_per_nm: float = _f(-1.0, -1.0, 1e6)
 
 
 @dataclass(frozen=True)
 class ComplianceConfig:
-    """Link compliance (Gauss-pair bending hinges) and gravity."""
+    """Link compliance (Gauss-pair bending hinges) and gravity.
+
+    ``links`` (joint indices 1..3) are the paper arm's; on an arm read from a file every link
+    with a tube bends and every joint with an elasticity turns (the arm file's
+    ``[physical]`` data, models/chain/physics.py), except as its ``joints`` tables
+    (:class:`JointComplianceConfig`) say; ``joint_elasticity = false`` turns every joint's
+    elasticity off.
+    """
 
     enabled: bool = _f(False)
     links: tuple[int, ...] = _f((1, 2, 3), 1, 3, length=(1, 3))
@@ -94,6 +143,9 @@ class ComplianceConfig:
     stiffness_scale: float = _f(1.0, 1e-3, 1e6, doc="multiplies every compliance stiffness")
     gravity_m_s2: float = _f(9.81, 0.0, 20.0)
     material: str = _f("", doc="override the links' material (a name in the arm data)")
+    joint_elasticity: bool = _f(True, doc="arm files: the joints' elasticity on")
+    joints: tuple[JointComplianceConfig, ...] = _f((), length=(0, 64), keyed=True,
+                                                   doc="arm files: per-link settings")
 
 
 @dataclass(frozen=True)
@@ -161,7 +213,7 @@ def _check_touches(a, where: str) -> None:
     if (a.plan == "explicit") != bool(a.touches):
         raise ArmcalError(f"{where}: plan = \"explicit\" needs a non-empty touches list "
                           "(and touches need plan = \"explicit\")")
-    spheres = {"sphere": {""}, "cone": {""}, "ball_bar": {"a", "b"},
+    spheres = {"sphere": {""}, "cone": {""}, "ball_bar": {"a", "b"}, "socket_pair": {"a", "b"},
                "ball_plate": {f"r{i}c{j}" for i in range(a.rows) for j in range(a.cols)}}
     for k, t in enumerate(a.touches):
         at = f"{where}.touches[{k}]"
@@ -179,14 +231,17 @@ def _check_touches(a, where: str) -> None:
 class ArtifactConfig:
     """One artifact placement.
 
-    type: sphere | ball_bar | ball_plate | cone. Positions are of sphere/seat centres [mm].
+    type: sphere | ball_bar | ball_plate | cone | socket_pair. Positions are of sphere/seat
+    centres [mm]; a socket pair is two cone seats ``name.a``, ``name.b`` ``length_mm`` apart
+    along ``direction`` (their centre distance a calibrated length), each held in
+    ``n_points`` postures (a ball-in-socket campaign).
     Touch plans (spheres): ``plan = "paper40" | "iso25" | "random"`` (``n_points`` for random)
     over the cap of half-angle ``cap_deg`` around ``pole``. Cone seat: ``n_points``
     articulations at the seat's ball-centre point. ``plan = "explicit"``: the ``touches``
     list (:class:`TouchConfig`) gives every touch and its posture (any artifact type).
     """
 
-    type: str = _f("sphere", choices=("sphere", "ball_bar", "ball_plate", "cone"))
+    type: str = _f("sphere", choices=("sphere", "ball_bar", "ball_plate", "cone", "socket_pair"))
     name: str = _f("")
     center_mm: tuple[float, ...] = _f((450.0, 0.0, 0.0), -3000.0, 3000.0, length=(3, 3))
     radius_mm: float = _f(12.7, 1.0, 100.0, doc="artifact sphere radius")
@@ -213,7 +268,9 @@ class Scenario:
     description: str = _f("")
     seed: int = _f(0, 0, 2**63 - 1)
     workers: int = _f(1, 1, 256)
-    arm: str = _f("paper_arm", doc="arm data file in models/data (without .toml)")
+    arm: str = _f("paper_arm", doc="a built-in arm (models/data: paper_arm, aacmm7, aacmm6, "
+                  "ur5e, panda) or a URDF / MJCF / armcal TOML file")
+    tool_link: str = _f("", doc="arm files: the tool link (URDF) or site (MJCF); '' = default")
     errors: ErrorsConfig = field(default_factory=ErrorsConfig)
     compliance: ComplianceConfig = field(default_factory=ComplianceConfig)
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
@@ -252,10 +309,33 @@ class Scenario:
 # ------------------------------------------------------------------------------ parsing
 def _to_plain(obj):
     if is_dataclass(obj):
-        return {f.name: _to_plain(getattr(obj, f.name)) for f in fields(obj) if f.name != "source"}
+        return {f.name: (_keyed_plain(getattr(obj, f.name)) if f.metadata.get("keyed")
+                         else _to_plain(getattr(obj, f.name)))
+                for f in fields(obj) if f.name != "source"}
     if isinstance(obj, tuple | list):
         return [_to_plain(v) for v in obj]
     return obj
+
+
+def _keyed_plain(entries) -> dict:
+    """{key: table without its key} of a keyed tuple of tables."""
+    return {e.joint: {k: v for k, v in _to_plain(e).items() if k != "joint"} for e in entries}
+
+
+def _build_keyed(elem, v, meta, key: str, source: str) -> tuple:
+    """A keyed tuple of tables from ``{key: table}`` (the key becomes each entry's joint)."""
+    if not isinstance(v, dict):
+        raise ArmcalError(f"{key}: expected tables [{key.split(': ')[-1]}.<joint>] keyed by "
+                          f"joint name or index, got {v!r}")
+    n = meta.get("length")
+    if n is not None and not n[0] <= len(v) <= n[1]:
+        raise ArmcalError(f"{key}: expected {n[0]}..{n[1]} entries, got {len(v)}")
+    out = []
+    for k, x in v.items():
+        if not isinstance(x, dict) or "joint" in x:
+            raise ArmcalError(f"{key}.{k}: expected a table (without a 'joint' key)")
+        out.append(_build(elem, {**x, "joint": str(k)}, f"{key}.{k}", source))
+    return tuple(out)
 
 
 def merge(base: dict, overrides: dict) -> dict:
@@ -329,6 +409,9 @@ def _build(cls, d, where: str, source: str):
             continue
         if typing.get_origin(tp) is tuple:
             (elem, _) = typing.get_args(tp)
+            if meta.get("keyed"):
+                kwargs[name] = _build_keyed(elem, v, meta, key, source)
+                continue
             if not isinstance(v, list | tuple):
                 raise ArmcalError(f"{key}: expected an array, got {v!r}")
             n = meta.get("length")

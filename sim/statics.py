@@ -35,14 +35,17 @@ class Equilibrium:
 
 
 class ArmSolver:
-    """One MjModel/MjData pair with the arm's index bookkeeping."""
+    """One MjModel/MjData pair with the arm's index bookkeeping. ``joints``: the names of the
+    encoder joints in chain order (default the 1P3R arm's); every other joint is a
+    compliance dof."""
 
-    def __init__(self, model: mujoco.MjModel):
+    def __init__(self, model: mujoco.MjModel, joints: tuple[str, ...] = JOINTS):
         self.m = model
         self.d = mujoco.MjData(model)
-        self.q_idx = np.array([model.joint(n).qposadr[0] for n in JOINTS])
-        self.v_idx = np.array([model.joint(n).dofadr[0] for n in JOINTS])
-        comp = [j for j in range(model.njnt) if model.joint(j).name not in JOINTS]
+        self.joints = tuple(joints)
+        self.q_idx = np.array([model.joint(n).qposadr[0] for n in joints])
+        self.v_idx = np.array([model.joint(n).dofadr[0] for n in joints])
+        comp = [j for j in range(model.njnt) if model.joint(j).name not in joints]
         self.c_q = np.array([model.jnt_qposadr[j] for j in comp], dtype=int)
         self.c_v = np.array([model.jnt_dofadr[j] for j in comp], dtype=int)
         self.k = np.array([model.jnt_stiffness[j] for j in comp], dtype=float)
@@ -50,7 +53,7 @@ class ArmSolver:
         self._jac = np.zeros((3, model.nv))
         self._bias = np.zeros(model.nv)
         self.has_gravity = bool(np.any(model.opt.gravity != 0))
-        self.lo, self.hi = model.jnt_range[[model.joint(n).id for n in JOINTS]].T.copy()
+        self.lo, self.hi = model.jnt_range[[model.joint(n).id for n in joints]].T.copy()
 
     @property
     def n_compliance(self) -> int:

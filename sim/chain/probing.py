@@ -1,0 +1,151 @@
+"""Probing an arm read from a file: the solve of each touch and whole-scenario runs.
+
+The touches are the 1P3R arm's (:func:`armcal.sim.probing.touch_tasks`: the artifacts' plans,
+in file order); each is solved as there -- the planner's posture on the nominal arm
+(:mod:`armcal.sim.chain.planner`), then the true, loaded, compliant arm in MuJoCo from it
+(:mod:`armcal.sim.chain.statics`) -- and read by the arm's encoders. Records are
+:class:`armcal.sim.probing.TouchRecord` with one entry per joint (``travel``: the first
+prismatic joint's true travel, 0 without one).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import sys
+import time
+
+import numpy as np
+
+from armcal.calib.errors import ArmcalError
+from armcal.scenarios.schema import Scenario
+
+from ..probing import SimResult, TouchRecord, TouchTask, touch_tasks
+from ..statics import NotConverged
+from ..world import stream
+from .planner import candidates
+from .statics import ChainSolver
+from .world import ChainWorld, build_chain_world
+
+#: postures searched (each a new search) the true arm's IK is tried from before a touch fails
+TRIES = 4
+
+
+class ChainProber:
+    """Solves touches of one world (one MjData: one per process)."""
+
+    def __init__(self, world: ChainWorld):
+        self.world = world
+        self.solver = ChainSolver(world.spec().compile(), world.arm.joint_names)
+        self.nominal = world.nominal_arm()
+        self.scales = world.travel_scales
+        kinds = world.arm.joint_kinds
+        self._travel = kinds.index("prismatic") if "prismatic" in kinds else -1
+
+    def search(self, task: TouchTask, rng: np.random.Generator) -> np.ndarray:
+        """Feasible nominal postures (K, n) for the task (the planner's rules)."""
+        pl = self.world.scenario.planner
+        return candidates(self.nominal, task.target, task.normal, self.world.layout.obstacles,
+                          rng, n_starts=pl.candidates, max_shank=task.max_shank,
+                          clearance=pl.clearance_mm * 1e-3, stylus_clearance=0.2e-3,
+                          column_margin=pl.column_margin_mm * 1e-3,
+                          joint_margin=np.radians(pl.joint_margin_deg))
+
+    def run(self, task: TouchTask) -> TouchRecord:
+        w = self.world
+        rng = stream(w.seed, 2, task.placement, task.touch)
+        where = (f"{w.scenario.source}: placement {task.label!r} touch {task.touch} "
+                 f"(normal {np.round(task.normal, 3).tolist()})")
+        force = w.force * task.normal
+        for _ in range(TRIES):
+            cands = self.search(task, rng)
+            if not len(cands):
+                raise ArmcalError(f"{where}: unreachable: no collision-free posture of "
+                                  f"{w.arm.name} with the stylus within "
+                                  f"{np.degrees(task.max_shank):.0f} deg of the normal; move "
+                                  "the artifact or shrink its cap")
+            try:
+                eq = self.solver.touch(task.target, force, cands[0] * self.scales)
+                break
+            except NotConverged:
+                continue
+        else:
+            raise ArmcalError(f"{where}: the true arm's IK did not converge")
+        return self.record(task, eq, force, rng)
+
+    def record(self, task: TouchTask, eq, force, rng) -> TouchRecord:
+        """The touch's record: readings of its true joints with draws from ``rng``."""
+        joints_true = eq.joints / self.scales
+        measured = self.world.encoders.read(joints_true, rng)
+        rigid = self.solver.rigid_tip(eq.joints)
+        travel = float(eq.joints[self._travel]) if self._travel >= 0 else 0.0
+        return TouchRecord(task.index, task.label, task.kind, measured, joints_true, travel,
+                           eq.tip, eq.tip - rigid, force, task.normal, eq.iterations,
+                           eq.compliance.copy())
+
+
+# ------------------------------------------------------------------------------ parallel
+_PROBER: ChainProber | None = None
+
+
+def _init_worker(scenario_dict, source, seed):
+    for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[v] = "1"
+    from armcal.scenarios.schema import scenario_from_dict
+
+    global _PROBER
+    _PROBER = ChainProber(build_chain_world(scenario_from_dict(scenario_dict, source), seed))
+
+
+def _run_chunk(tasks):
+    out = []
+    for t in tasks:
+        try:
+            out.append(_PROBER.run(t))
+        except ArmcalError as e:
+            return ("error", str(e))
+    return ("ok", out)
+
+
+def _run_pool(world: ChainWorld, tasks: list, workers: int, bar) -> list[TouchRecord]:
+    size = max(1, min(32, len(tasks) // (4 * workers)))
+    chunks = [tasks[i:i + size] for i in range(0, len(tasks), size)]
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    sc = world.scenario
+    records: list[TouchRecord] = []
+    with ctx.Pool(workers, _init_worker, (sc.to_dict(), sc.source, world.seed)) as pool:
+        for status, out in pool.imap(_run_chunk, chunks):
+            if status == "error":
+                raise ArmcalError(out)
+            records.extend(out)
+            if bar:
+                bar.update(len(out))
+    return records
+
+
+def simulate_chain(scenario: Scenario, seed: int | None = None, workers: int | None = None,
+                   progress: bool = False) -> SimResult:
+    """Simulate every touch of ``scenario`` (an arm file). Identical for any ``workers``."""
+    t0 = time.perf_counter()
+    world = build_chain_world(scenario, seed)
+    tasks = touch_tasks(world)
+    workers = scenario.workers if workers is None else int(workers)
+    workers = max(1, min(workers, len(tasks)))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(tasks), file=sys.stderr, desc=f"simulate {scenario.name}",
+                   unit="touch", leave=False)
+    if workers == 1:
+        prober = ChainProber(world)
+        records = []
+        for t in tasks:
+            records.append(prober.run(t))
+            if bar:
+                bar.update()
+    else:
+        records = _run_pool(world, tasks, workers, bar)
+    if bar:
+        bar.close()
+    return SimResult(world, tuple(records), time.perf_counter() - t0)
