@@ -3,7 +3,10 @@
 Layout of a dataset file (profile ``armcal``):
 
 * metadata ``armcal``: format_version, scenario (JSON of ``Scenario.to_dict()``), scenario
-  name and sha256, seed, n_touches, versions (armcal, mujoco, numpy, python);
+  name and sha256, seed, n_touches, versions (armcal, mujoco, numpy, python); for an arm read
+  from a file (not the paper's 1P3R arm) also ``arm``: JSON of its identity (name, source,
+  sha256, tool_link) and its joint ``columns`` (``<joint>_rad`` / ``<joint>_mm`` in chain
+  order), the keys of the touches' joint objects;
 * metadata ``armcal.truth``: ``json`` = the TRUTH.json content (see :mod:`sim.truth`);
 * metadata ``armcal.integrity`` (format 2): SHA-256 of the canonical JSON of the ``armcal``
   record, of the truth and of its ``artifacts_input`` (metadata records lie outside the
@@ -42,7 +45,7 @@ from armcal.calib.io.atomic import atomic_write_bytes
 from armcal.calib.io.data import ProbeData
 from armcal.calib.io.inputs import parse_json, read_bytes
 from armcal.calib.io.joints import JOINT_COLUMNS
-from armcal.calib.units import joints_from_file, joints_to_file
+from armcal.calib.units import JOINT_FILE_PER_SI, joints_from_file, joints_to_file
 
 from .truth import canonical_sha256, truth_checksums
 
@@ -53,12 +56,14 @@ TOPIC_PROBE = "/probe"
 SECOND = 1_000_000_000
 
 _VEC3 = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3}
-_JOINTS = {
-    "type": "object",
-    "additionalProperties": False,
-    "required": list(JOINT_COLUMNS),
-    "properties": {c: {"type": "number"} for c in JOINT_COLUMNS},
-}
+
+
+def _joints_schema(columns) -> dict:
+    return {"type": "object", "additionalProperties": False, "required": list(columns),
+            "properties": {c: {"type": "number"} for c in columns}}
+
+
+_JOINTS = _joints_schema(JOINT_COLUMNS)
 PROBE_SCHEMA = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "title": "armcal.ProbeTouch",
@@ -113,17 +118,37 @@ def _versions() -> dict:
     }
 
 
-def _joints(q) -> dict:
-    return {c: float(x) for c, x in zip(JOINT_COLUMNS, joints_to_file(q), strict=True)}
+def probe_schema(columns) -> dict:
+    """The /probe message schema of a dataset whose joint columns are ``columns``."""
+    if tuple(columns) == JOINT_COLUMNS:
+        return PROBE_SCHEMA
+    props = {**PROBE_SCHEMA["properties"], "measured": _joints_schema(columns),
+             "true_joints": _joints_schema(columns)}
+    return {**PROBE_SCHEMA, "description": PROBE_SCHEMA["description"].replace(
+        "a 1P3R arm", "a serial arm (joint columns in chain order)"), "properties": props}
 
 
-def touch_message(rec) -> dict:
+def joint_layout(world) -> tuple[tuple[str, ...], np.ndarray]:
+    """(joint columns, file units per SI unit) of a world's arm (the 1P3R arm's, or an arm
+    file's ``<joint>_rad`` / ``<joint>_mm`` in chain order)."""
+    arm = getattr(world, "chain", None)
+    if arm is None:
+        return JOINT_COLUMNS, JOINT_FILE_PER_SI
+    return tuple(arm.arm.columns), arm.arm.file_per_si
+
+
+def _joints(q, layout=(JOINT_COLUMNS, JOINT_FILE_PER_SI)) -> dict:
+    columns, factors = layout
+    return {c: float(x) for c, x in zip(columns, joints_to_file(q, factors), strict=True)}
+
+
+def touch_message(rec, layout=(JOINT_COLUMNS, JOINT_FILE_PER_SI)) -> dict:
     return {
         "index": int(rec.index),
         "artifact": rec.label,
         "kind": rec.kind,
-        "measured": _joints(rec.measured),
-        "true_joints": _joints(rec.joints_true),
+        "measured": _joints(rec.measured, layout),
+        "true_joints": _joints(rec.joints_true, layout),
         "column_travel_mm": float(rec.travel * 1e3),
         "tip_mm": [float(v) for v in rec.tip * 1e3],
         "deflection_um": [float(v) for v in rec.deflection * 1e6],
@@ -135,9 +160,8 @@ def touch_message(rec) -> dict:
 
 def dataset_bytes(result, foxglove: bool = True) -> bytes:
     """The MCAP file content (format 2) of a :class:`sim.probing.SimResult`."""
-    from .truth import truth_dict
-
     world = result.world
+    layout = joint_layout(world)
     buf = io.BytesIO()
     w = Writer(buf, compression=CompressionType.ZSTD, enable_crcs=True, enable_data_crcs=True)
     w.start(profile="armcal", library="armcal-sim")
@@ -151,11 +175,15 @@ def dataset_bytes(result, foxglove: bool = True) -> bytes:
         "n_touches": str(len(result.touches)),
         "versions": json.dumps(_versions(), sort_keys=True),
     }
-    truth_json = json.dumps(truth_dict(world), allow_nan=False)
+    if layout[0] != JOINT_COLUMNS:
+        head["arm"] = json.dumps({**world.arm.identity(), "columns": list(layout[0])},
+                                 sort_keys=True)
+    truth_json = json.dumps(result.truth(), allow_nan=False)
     w.add_metadata("armcal", head)
     w.add_metadata("armcal.truth", {"json": truth_json})
     w.add_metadata("armcal.integrity", _checksums(head, json.loads(truth_json)))
-    schema = w.register_schema("armcal.ProbeTouch", "jsonschema", json.dumps(PROBE_SCHEMA).encode())
+    schema = w.register_schema("armcal.ProbeTouch", "jsonschema",
+                               json.dumps(probe_schema(layout[0])).encode())
     ch = w.register_channel(TOPIC_PROBE, "json", schema)
     fox = None
     if foxglove:
@@ -165,7 +193,8 @@ def dataset_bytes(result, foxglove: bool = True) -> bytes:
         fox.artifacts(0)
     for i, rec in enumerate(result.touches):
         t = (i + 1) * SECOND
-        w.add_message(ch, t, json.dumps(touch_message(rec), allow_nan=False).encode(), t, i)
+        w.add_message(ch, t, json.dumps(touch_message(rec, layout), allow_nan=False).encode(),
+                      t, i)
         if fox:
             fox.touch(t, rec)
     w.finish()
@@ -188,9 +217,11 @@ def write_dataset(path, result, foxglove: bool = True) -> None:
 class Dataset:
     """A dataset read back (SI arrays, N touches).
 
-    labels (N,), kinds (N,), measured / joints_true (N, 4) (d0 [m], theta [rad]),
-    travel (N,) [m], tips / deflections (N, 3) [m], forces (N, 3) [N], normals (N, 3),
-    truth: the TRUTH.json dict, scenario: the scenario dict, seed, versions.
+    labels (N,), kinds (N,), measured / joints_true (N, n) (the 1P3R arm: d0 [m], theta
+    [rad]; an arm file: its joints in chain order, SI), travel (N,) [m], tips / deflections
+    (N, 3) [m], forces (N, 3) [N], normals (N, 3), truth: the TRUTH.json dict, scenario: the
+    scenario dict, seed, versions; arm: the arm file's identity and joint ``columns`` (None:
+    the 1P3R arm).
     """
 
     path: str
@@ -209,6 +240,12 @@ class Dataset:
     normals: np.ndarray
     iterations: np.ndarray
     channels: tuple[str, ...]
+    arm: dict | None = None
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """The joint columns of the dataset's arm, in chain order."""
+        return JOINT_COLUMNS if self.arm is None else tuple(self.arm["columns"])
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -221,6 +258,19 @@ class Dataset:
         from armcal.scenarios.schema import scenario_from_dict
 
         return scenario_from_dict(self.scenario, f"{self.path}: metadata armcal.scenario")
+
+
+@dataclass(frozen=True)
+class ArmColumns:
+    """A dataset's joint columns and their file units per SI unit (what the probe and joints
+    CSV writers take as an arm: ``columns``, ``file_per_si``)."""
+
+    columns: tuple[str, ...]
+    file_per_si: np.ndarray
+
+    @staticmethod
+    def of(ds: Dataset) -> ArmColumns:
+        return ArmColumns(ds.columns, _file_per_si(ds.columns))
 
 
 class IntegrityWarning(UserWarning):
@@ -237,16 +287,37 @@ def read_dataset(path) -> Dataset:
     path = str(path)
     rec = _read_records(path)
     scenario, truth, seed, versions, n = _parse_metadata(path, rec.meta)
+    arm = _parse_arm(path, rec.meta["armcal"])
     if len(rec.messages) != n:
         raise _bad(path, f"{TOPIC_PROBE}: {len(rec.messages)} messages, metadata says {n} "
                          "(truncated?)")
-    labels, kinds, arr = _parse_touches(path, rec.messages)
+    columns = JOINT_COLUMNS if arm is None else tuple(arm["columns"])
+    labels, kinds, arr = _parse_touches(path, rec.messages, columns)
     meas, true, travel, tips, defl, force, normal, iters = arr
+    factors = JOINT_FILE_PER_SI if arm is None else _file_per_si(columns)
     return Dataset(
         path, scenario, seed, versions, truth, labels, kinds,
-        joints_from_file(meas), joints_from_file(true), travel * 1e-3, tips * 1e-3,
-        defl * 1e-6, force, normal, iters.astype(int), rec.channels,
+        joints_from_file(meas, factors), joints_from_file(true, factors), travel * 1e-3,
+        tips * 1e-3, defl * 1e-6, force, normal, iters.astype(int), rec.channels, arm,
     )
+
+
+def _file_per_si(columns) -> np.ndarray:
+    """File units per SI unit of joint columns: 1000 for ``*_mm``, 1 for ``*_rad``."""
+    return np.array([1e3 if c.endswith("_mm") else 1.0 for c in columns])
+
+
+def _parse_arm(path: str, head: dict) -> dict | None:
+    """The ``arm`` record of the metadata (an arm file's identity and columns), or None."""
+    if "arm" not in head:
+        return None
+    arm = parse_json(head["arm"], f"{path}: metadata armcal.arm")
+    cols = arm.get("columns") if isinstance(arm, dict) else None
+    if not (isinstance(cols, list) and cols and all(
+            isinstance(c, str) and (c.endswith("_rad") or c.endswith("_mm")) for c in cols)):
+        raise _bad(path, "metadata armcal.arm: expected an object with 'columns': "
+                         "<joint>_rad / <joint>_mm names")
+    return arm
 
 
 @dataclass
@@ -402,12 +473,12 @@ _NUMERIC = ("measured", "true_joints", "column_travel_mm", "tip_mm", "deflection
             "normal", "iterations")
 
 
-#: (N, k) shape of each numeric field (k = 0: a scalar per touch)
+#: (N, k) shape of each numeric field (k = 0: a scalar per touch; joints: the arm's)
 _WIDTH = {"measured": 4, "true_joints": 4, "column_travel_mm": 0, "tip_mm": 3,
           "deflection_um": 3, "force_n": 3, "normal": 3, "iterations": 0}
 
 
-def _touch_row(path: str, i: int, raw: bytes) -> tuple:
+def _touch_row(path: str, i: int, raw: bytes, columns=JOINT_COLUMNS) -> tuple:
     """(artifact, kind, numeric fields in _NUMERIC order) of /probe message ``i``."""
     where = f"{path}: {TOPIC_PROBE} message {i}"
     try:
@@ -418,8 +489,8 @@ def _touch_row(path: str, i: int, raw: bytes) -> tuple:
             raise ValueError("artifact: expected a label")
         if d["kind"] not in ("sphere", "point"):
             raise ValueError(f"kind {d['kind']!r}")
-        d["measured"] = [d["measured"][c] for c in JOINT_COLUMNS]
-        d["true_joints"] = [d["true_joints"][c] for c in JOINT_COLUMNS]
+        d["measured"] = [d["measured"][c] for c in columns]
+        d["true_joints"] = [d["true_joints"][c] for c in columns]
         return (d["artifact"], d["kind"], *(d[k] for k in _NUMERIC))
     except ArmcalError:
         raise
@@ -427,9 +498,10 @@ def _touch_row(path: str, i: int, raw: bytes) -> tuple:
         raise ArmcalError(f"{where}: bad or missing field ({e})") from None
 
 
-def _parse_touches(path: str, msgs: list[bytes]):
+def _parse_touches(path: str, msgs: list[bytes], columns=JOINT_COLUMNS):
     """(labels (N,), kinds (N,), [numeric arrays in _NUMERIC order, file units])."""
-    rows = [_touch_row(path, i, raw) for i, raw in enumerate(msgs)]
+    rows = [_touch_row(path, i, raw, columns) for i, raw in enumerate(msgs)]
+    width = {**_WIDTH, "measured": len(columns), "true_joints": len(columns)}
     if not rows:
         raise _bad(path, f"{TOPIC_PROBE}: no touches")
     cols = list(zip(*rows, strict=True))
@@ -439,7 +511,7 @@ def _parse_touches(path: str, msgs: list[bytes]):
             a = np.array(c, dtype=float)
         except (ValueError, TypeError) as e:
             raise _bad(path, f"{TOPIC_PROBE}: {name}: non-numeric value ({e})") from None
-        want = (len(rows), _WIDTH[name]) if _WIDTH[name] else (len(rows),)
+        want = (len(rows), width[name]) if width[name] else (len(rows),)
         if a.shape != want:
             raise _bad(path, f"{TOPIC_PROBE}: {name}: shape {a.shape}, expected {want}")
         if not np.all(np.isfinite(a)):

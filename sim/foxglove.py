@@ -100,12 +100,21 @@ class FoxgloveChannels:
             ents.append(e)
         self._write(self.scene, SceneUpdate(entities=ents), t)
 
+    def _encoder_pose(self, rec):
+        """(encoder joint names, their qpos) of a touch, and the bodies the arm's line joins:
+        the 1P3R arm's column travel and angles, or an arm file's joints (true travel)."""
+        chain = getattr(self.world, "chain", None)
+        if chain is None:
+            return (("d0", "theta1", "theta2", "theta3"), (rec.travel, *rec.joints_true[1:]),
+                    ("carriage", "link2", "link3"))
+        names = chain.arm.joint_names
+        return names, rec.joints_true * self.world.travel_scales, names
+
     def touch(self, t: int, rec) -> None:
         m, d = self.m, self.d
         d.qpos[:] = 0
-        for n, v in zip(
-            ("d0", "theta1", "theta2", "theta3"), (rec.travel, *rec.joints_true[1:]), strict=True
-        ):
+        names, values, bodies = self._encoder_pose(rec)
+        for n, v in zip(names, values, strict=True):
             d.qpos[m.joint(n).qposadr[0]] = v
         comp = [j for j in range(m.njnt) if m.jnt_stiffness[j] > 0]
         for j, v in zip(comp, rec.compliance, strict=True):
@@ -124,7 +133,7 @@ class FoxgloveChannels:
             for b in range(1, m.nbody)
         ]
         self._write(self.tf, FrameTransforms(transforms=tfs), t)
-        chain = [d.xpos[m.body(n).id] for n in ("carriage", "link2", "link3")]
+        chain = [d.xpos[m.body(n).id] for n in bodies]
         pts = [*chain, d.site_xpos[m.site("probe").id]]
         arm = SceneEntity(timestamp=_ts(t), frame_id="world", id="arm")
         arm.lines.append(

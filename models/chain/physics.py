@@ -42,10 +42,8 @@ from armcal.calib.io.inputs import decode_text, read_bytes
 from armcal.calib.kinematics.arm import ArmDescription
 
 from ..arm import LinkTube, Material
+from ..arms import BUILTIN_ARMS, builtin_arm_file
 
-DATA = Path(__file__).resolve().parents[1] / "data"
-#: the built-in arms (files in models/data): the paper's 1P3R and the general arms
-BUILTIN_ARMS = ("paper_arm", "aacmm7", "aacmm6", "ur5e", "panda")
 _SUFFIXES = (".toml", ".urdf", ".xml", ".mjcf")
 
 #: materials every arm knows (an arm's [physical.materials] may add or replace them)
@@ -106,11 +104,9 @@ def arm_path(name: str | Path) -> Path:
     p = Path(name)
     if p.suffix.lower() in _SUFFIXES and p.is_file():
         return p
-    if not p.suffix:
-        for suffix in _SUFFIXES:
-            q = DATA / f"{p}{suffix}"
-            if q.is_file():
-                return q
+    builtin = builtin_arm_file(str(name)) if not p.suffix else None
+    if builtin is not None:
+        return builtin
     raise ArmcalError(f"arm {str(name)!r}: no such file and not a built-in arm; expected a "
                       f"URDF, MJCF or armcal TOML file or one of {', '.join(BUILTIN_ARMS)}")
 
@@ -223,7 +219,7 @@ def load_chain_arm(name: str | Path, tool_link: str | None = None) -> ChainArm:
     if is_paper_arm_file(path):
         raise ArmcalError(f"{path}: the paper's 1P3R arm is simulated by its own model "
                           "(scenario arm = \"paper_arm\")")
-    arm = load_arm(path, tool_link or None)
+    arm = load_arm(name if builtin_arm_file(str(name)) else path, tool_link or None)
     table = _toml(path).get("physical") if path.suffix.lower() == ".toml" else None
     links, materials = physics_of(arm, table)
     return ChainArm(str(name), arm, links, materials)

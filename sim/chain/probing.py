@@ -84,6 +84,15 @@ class ChainProber:
                            eq.compliance.copy())
 
 
+class ChainSimResult(SimResult):
+    """A simulated dataset of an arm read from a file: its truth is the chain's."""
+
+    def truth(self) -> dict:
+        from .truth import chain_truth_dict
+
+        return chain_truth_dict(self.world)
+
+
 # ------------------------------------------------------------------------------ parallel
 _PROBER: ChainProber | None = None
 
@@ -124,7 +133,7 @@ def _run_pool(world: ChainWorld, tasks: list, workers: int, bar) -> list[TouchRe
 
 
 def simulate_chain(scenario: Scenario, seed: int | None = None, workers: int | None = None,
-                   progress: bool = False) -> SimResult:
+                   progress: bool = False) -> ChainSimResult:
     """Simulate every touch of ``scenario`` (an arm file). Identical for any ``workers``."""
     t0 = time.perf_counter()
     world = build_chain_world(scenario, seed)
@@ -148,4 +157,4 @@ def simulate_chain(scenario: Scenario, seed: int | None = None, workers: int | N
         records = _run_pool(world, tasks, workers, bar)
     if bar:
         bar.close()
-    return SimResult(world, tuple(records), time.perf_counter() - t0)
+    return ChainSimResult(world, tuple(records), time.perf_counter() - t0)

@@ -32,17 +32,25 @@ from armcal.models import joint_ranges, nominal_parameters
 
 def load_probes(path: str, arm=None) -> ProbeData:
     """Probe CSV (the joint columns of ``arm``, default the 1P3R arm's) or MCAP dataset
-    (measured joints, 1P3R)."""
+    (measured joints; a dataset of an arm file needs that arm as ``arm``)."""
     p = Path(path)
     if not p.exists():
         raise ArmcalError(f"{path}: no such file")
     if p.suffix.lower() == ".mcap":
-        if arm is not None:
-            raise ArmcalError(f"{path}: an MCAP dataset is of the simulated 1P3R arm; with "
-                              "--arm give a probe CSV")
         from armcal.sim.dataset import read_dataset
 
-        return read_dataset(path).probes
+        ds = read_dataset(path)
+        rec = ds.arm
+        if (rec is None) != (arm is None):
+            raise ArmcalError(f"{path}: a dataset of the simulated 1P3R arm needs no --arm"
+                              if rec is None else
+                              f"{path}: a dataset of the arm {rec.get('name')!r}: give --arm "
+                              f"{rec.get('source')} (and --tool-link {rec.get('tool_link')})")
+        if arm is not None and (rec.get("sha256") != arm.sha256
+                                or tuple(rec["columns"]) != arm.columns):
+            raise ArmcalError(f"{path}: simulated with the arm {rec.get('name')!r} "
+                              f"({rec.get('source')}), not with --arm {arm.source}")
+        return ds.probes
     return read_probe_csv(path, arm)
 
 

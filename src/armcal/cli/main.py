@@ -121,6 +121,8 @@ def _sim_parsers(sub) -> None:
     p.add_argument("dataset")
     p.add_argument("--csv")
     p.add_argument("--truth")
+    p.add_argument("--artifacts", metavar="ARTIFACTS.json",
+                   help="the artifacts JSON to calibrate the probe CSV with")
 
 
 def _evaluation_parsers(sub) -> None:

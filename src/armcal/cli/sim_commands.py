@@ -15,8 +15,8 @@ from armcal.calib.io.jsonfile import dumps
 from armcal.calib.io.probes import write_probe_csv
 from armcal.cli.checks import check_outputs
 from armcal.scenarios.schema import SCENARIO_DIR, load_scenario
-from armcal.sim.dataset import read_dataset, write_dataset
-from armcal.sim.probing import simulate_scenario
+from armcal.sim import simulate_scenario
+from armcal.sim.dataset import ArmColumns, read_dataset, write_dataset
 
 
 def simulate(
@@ -45,23 +45,28 @@ def simulate(
     }
 
 
-def export(mcap_path: str, csv_path: str | None = None, truth_path: str | None = None) -> None:
-    """Export a dataset's probes to the probe CSV (plus true joints and tip [mm]) and its truth."""
+def export(mcap_path: str, csv_path: str | None = None, truth_path: str | None = None,
+           artifacts_path: str | None = None) -> None:
+    """Export a dataset's probes to the probe CSV (the arm's joint columns, plus the true
+    joints ``true_<column>`` and tip [mm]), its truth and the artifacts JSON to calibrate
+    it with."""
     ds = read_dataset(mcap_path)
     if csv_path:
-        extra = {
-            "true_d0_mm": ds.joints_true[:, 0] * 1e3,
-            "true_theta1_rad": ds.joints_true[:, 1],
-            "true_theta2_rad": ds.joints_true[:, 2],
-            "true_theta3_rad": ds.joints_true[:, 3],
+        cols = ArmColumns.of(ds)
+        true = ds.joints_true * cols.file_per_si
+        extra = {f"true_{c}": true[:, i] for i, c in enumerate(cols.columns)}
+        extra.update({
             "true_x_mm": ds.tips[:, 0] * 1e3,
             "true_y_mm": ds.tips[:, 1] * 1e3,
             "true_z_mm": ds.tips[:, 2] * 1e3,
             "deflection_um": np.linalg.norm(ds.deflections, axis=1) * 1e6,
-        }
-        write_probe_csv(csv_path, ProbeData(ds.labels, ds.measured, mcap_path), extra)
+        })
+        write_probe_csv(csv_path, ProbeData(ds.labels, ds.measured, mcap_path), extra,
+                        None if ds.arm is None else cols)
     if truth_path:
         atomic_write_text(truth_path, dumps(ds.truth))
+    if artifacts_path:
+        atomic_write_text(artifacts_path, dumps(ds.truth["artifacts_input"]))
 
 
 def _scenario_path(name: str) -> str:
@@ -83,8 +88,9 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_export(args) -> int:
-    if not args.csv and not args.truth:
-        raise ArmcalError("export: give --csv and/or --truth")
-    check_outputs({"DATASET": args.dataset}, {"--csv": args.csv, "--truth": args.truth})
-    export(args.dataset, args.csv, args.truth)
+    if not args.csv and not args.truth and not args.artifacts:
+        raise ArmcalError("export: give --csv, --truth and/or --artifacts")
+    check_outputs({"DATASET": args.dataset}, {"--csv": args.csv, "--truth": args.truth,
+                                              "--artifacts": args.artifacts})
+    export(args.dataset, args.csv, args.truth, args.artifacts)
     return 0
