@@ -176,6 +176,7 @@ def suite_from_dict(d: dict, source: str, base_dir: Path | None = None,
     variants, vbases = _variant_bases(variants, overrides, source, base_dir)
     cases = _expand(base_dict, vbases, variants, grid, seeds, models, methods, cal, score,
                     source)
+    _check_models_apply(cases, models, source)
     return Suite(name, description, tuple(cases), source, base_dict, variants, cal, score,
                  vbases)
 
@@ -200,10 +201,25 @@ def _seeds(d: dict, source: str) -> list[int]:
     return seeds
 
 
+def _canonical(spec: str) -> str:
+    """A model spec in canonical form: the paper arm's, else one of an arm file's (its terms
+    are checked against each case's arm when the suite expands)."""
+    from armcal.calib.terms.model import canonical_spec
+
+    try:
+        return get_model(spec).name
+    except ArmcalError:
+        try:
+            return canonical_spec(spec, general=True)[0]
+        except ArmcalError:
+            pass
+        raise
+
+
 def _models(d: dict, source: str) -> list[str]:
     """Model specs BASE[:TERM,...], recorded in canonical form."""
     try:
-        names = [get_model(n).name for n in _list(d, "models", str, source, ["rpy"])]
+        names = [_canonical(n) for n in _list(d, "models", str, source, ["rpy"])]
     except ArmcalError as e:
         raise ArmcalError(f"{source}: models: {e}") from None
     if len(set(names)) != len(names):
@@ -250,6 +266,36 @@ def _variant_bases(variants: dict, overrides: dict, source: str, base_dir: Path 
             vover = {k: v for k, v in vover.items() if k != "base"}
         plain[name] = vover
     return plain, bases
+
+
+def _model_applies(spec: str, scenario: dict, where: str) -> bool:
+    """Whether the model ``spec`` exists for the scenario's arm (an arm file's models have the
+    terms elastic / compliance (with masses) / encoderK; the paper arm's rpy+ and its
+    compliance and encoder terms); a general spec on the paper arm does not apply."""
+    from armcal.evaluation.scoring.arms import case_arm
+
+    try:
+        arm = case_arm(scenario)
+    except ArmcalError as e:
+        raise ArmcalError(f"{where}: {e}") from None
+    try:
+        model = get_model(spec, arm)
+        if arm is not None and model.compliance and not arm.has_masses:
+            return False
+        return True
+    except ArmcalError:
+        return False
+
+
+def _check_models_apply(cases: list, models: list[str], source: str) -> None:
+    """Every model of the suite applies to at least one of its cases' arms."""
+    used = {c.model for c in cases}
+    unused = [m for m in models if m not in used]
+    if unused:
+        raise ArmcalError(f"{source}: models: {', '.join(unused)} applies to no arm of the "
+                          "suite (an arm file's models: rpy, dh, mdh, poe with terms elastic, "
+                          "compliance, encoderK; the paper arm's: rpy, rpy+, dh, mdh, poe with "
+                          "compliance, encoderK)")
 
 
 def _names(d: dict, key: str, default: list, known: list, source: str) -> list[str]:
@@ -340,7 +386,8 @@ def _check_calibrate(cal: dict, source: str, models: list[str], methods: list[st
                 try:
                     select(get_model(m).parameters, v)
                 except ArmcalError as e:
-                    raise ArmcalError(f"{where}.{key} (model {m}): {e}") from None
+                    raise ArmcalError(f"{where}.{key} (model {m}): {e} ({key} names the "
+                                      "paper arm's parameters)") from None
     mo = cal.get("method_options", {})
     if not isinstance(mo, dict) or not all(isinstance(v, dict) for v in mo.values()):
         raise ArmcalError(f"{where}.method_options: expected a table of tables "
@@ -378,7 +425,8 @@ def method_options(cal: dict, method: str) -> dict:
 def _expand(base_dict, vbases, variants, grid, seeds, models, methods, cal, score,
             source) -> list:
     """Cases: variants (from the suite's base or their own, ``vbases``) x grid points
-    (validated scenarios) x seeds x models x methods.
+    (validated scenarios) x seeds x models (those that apply to the scenario's arm) x
+    methods.
 
     One scenario validation and one content hash per grid point, one dataset key per
     (grid point, seed): the cost per case is its identity digest."""
@@ -393,9 +441,10 @@ def _expand(base_dict, vbases, variants, grid, seeds, models, methods, cal, scor
             where = f"{source} (variant {vname!r}, {axes})" if (vname or axes) else source
             sc = scenario_from_dict(merge(vbase, axes), where)
             sc_dict, sc_hash = sc.to_dict(), sc.content_hash()
+            mine = [m for m in models if _model_applies(m, sc_dict, where)]
             for seed in seeds:
                 dkey = _digest({"scenario": sc_hash, "seed": seed})[:16]
-                for model, method in itertools.product(models, methods):
+                for model, method in itertools.product(mine, methods):
                     ident = {"variant": vname, "axes": axes, "seed": seed, "model": model,
                              "method": method}
                     cid = f"{model}-{method}-s{seed}-{_digest(ident)[:10]}"

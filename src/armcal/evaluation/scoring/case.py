@@ -48,6 +48,7 @@ from armcal.calib.problem.residuals import Problem
 from armcal.calib.solvers.calibrators import calibrate
 from armcal.evaluation.reports.pictures import heldout_path, write_heldout_csv
 from armcal.evaluation.runs.suite import Case, method_options
+from armcal.evaluation.scoring.arms import ISO_SKIPPED, case_arm, true_arm_parameters
 from armcal.evaluation.scoring.heldout import reading_sigma_of
 from armcal.evaluation.scoring.terms import case_nominal, extra_metrics, predict
 
@@ -62,7 +63,7 @@ def prepare_dataset(scenario: dict, seed: int, base: str, heldout: int = 300,
 
     sc = scenario_from_dict(scenario, f"suite dataset {base}")
     res = simulate_scenario(sc, seed, workers=1)
-    if iso:
+    if iso and case_arm(scenario) is None:  # the ISO layout is the paper arm's
         data, arts, errors, layout = iso_touches(scenario, seed)
         layout["articulation_gap_deg"] = articulation_gap(data.joints, res.measured)
         write_probe_csv(base + ".iso.csv", data)
@@ -148,8 +149,11 @@ def _floor_metrics(problem: Problem, u: np.ndarray, scenario: dict, q_h,
     return out
 
 
-def _true_params(model_name: str, truth: dict, where: str) -> np.ndarray | None:
+def _true_params(model, truth: dict, where: str) -> np.ndarray | None:
     """The exact truth in the model's parameters, where the truth file gives it."""
+    model_name = model.name
+    if model.arm is not None:
+        return true_arm_parameters(model, truth, where)
     rpy = get_model("rpy").parameters
     if model_name == "rpy" and truth.get("rpy_exact"):
         return from_file(rpy, truth["parameters"], where)
@@ -172,21 +176,25 @@ def score_case(case: Case, dataset_path: str) -> dict:
     res = calibrate(problem, case.method, seed=case.seed, **options)
     calib_seconds = time.perf_counter() - t
     out = {"n_touches": len(ds), "train_rms_um": res.rms_um}
-    q_h, true_h, f_h = read_joints_csv(base + ".heldout.csv", true_tips=True, forces=True)
+    arm = problem.model.base.arm  # None: the paper arm
+    q_h, true_h, f_h = read_joints_csv(base + ".heldout.csv", true_tips=True, forces=True,
+                                       arm=arm)
     out.update(_heldout_metrics(problem, res.params, q_h, true_h, f_h))
-    # per-point errors, for the report's workspace error maps (DIR/heldout/<case_id>.csv)
-    write_heldout_csv(heldout_path(Path(dataset_path).parents[1], case.case_id), q_h, true_h,
-                      predict(problem.model, res.params, q_h, f_h))
+    if arm is None:  # per-point errors, for the report's workspace error maps (1P3R)
+        write_heldout_csv(heldout_path(Path(dataset_path).parents[1], case.case_id), q_h,
+                          true_h, predict(problem.model, res.params, q_h, f_h))
     out.update({"calib_status": res.status, "iterations": res.iterations,
                 "evaluations": res.evaluations, "rank": res.rank,
                 "n_unknowns": res.n_unknowns, "history": _downsample(res.history),
                 "calib_seconds": calib_seconds})
     out.update(_floor_metrics(problem, res.u, ds.scenario, q_h, out["heldout_rms_um"]))
-    truth = _true_params(problem.model.name, ds.truth, dataset_path)
+    truth = _true_params(problem.model, ds.truth, dataset_path)
     if truth is not None:
         out["param_error_id"] = param_error_id(problem, res.u, res.params - truth)
-    if case.score.get("iso", True):
+    if case.score.get("iso", True) and arm is None:
         out.update(_iso_metrics(problem.model, res.params, base))
+    elif case.score.get("iso", True):
+        out["iso_skipped"] = list(ISO_SKIPPED)
     out.update(extra_metrics(case, problem.model, res, problem, base, ds.truth, problem.nominal,
                              method_options(case.calibrate, case.method)))
     return out

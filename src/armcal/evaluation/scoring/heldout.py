@@ -41,8 +41,14 @@ def probing_normals(shank: np.ndarray, cap: float, rng: np.random.Generator) -> 
 
 def heldout_set(world, n: int):
     """The held-out set of ``world`` (a :class:`armcal.sim.World`): (readings (n, 4) SI,
-    true probe centres (n, 3) [m], forces on the probe (n, 3) [N], base frame)."""
-    from armcal.sim import TrueArm
+    true probe centres (n, 3) [m], forces on the probe (n, 3) [N], base frame). A chain
+    world's (an arm file): :func:`armcal.evaluation.scoring.arms.heldout_set_chain`."""
+    from armcal.sim import ChainWorld, TrueArm
+
+    if isinstance(world, ChainWorld):
+        from armcal.evaluation.scoring.arms import heldout_set_chain
+
+        return heldout_set_chain(world, n)
 
     arm = TrueArm(world)
     q_true = arm.random_joints(n, stream(world.seed, 77))
@@ -54,14 +60,22 @@ def heldout_set(world, n: int):
 
 
 def write_heldout(path: str, world, n: int) -> None:
-    """Write the held-out set as a joints CSV with true tips and forces."""
+    """Write the held-out set as a joints CSV with true tips and forces (an arm file's: its
+    joint columns)."""
     readings, tips, forces = heldout_set(world, n)
-    write_joints_csv(path, readings, tips, forces)
+    arm = getattr(world, "chain", None)
+    write_joints_csv(path, readings, tips, forces, None if arm is None else arm.arm)
 
 
 def reading_sigma_of(scenario: dict) -> np.ndarray:
     """Random error (4,) of one reading of the scenario's encoders (d0 [m], theta [rad]):
-    read noise and quantisation (:func:`armcal.calib.analysis.floor.reading_sigma`)."""
+    read noise and quantisation (:func:`armcal.calib.analysis.floor.reading_sigma`); on an
+    arm file (n,), one per joint (:func:`armcal.evaluation.scoring.arms.reading_sigma_arm`)."""
+    from armcal.evaluation.scoring.arms import case_arm, reading_sigma_arm
+
+    arm = case_arm(scenario)
+    if arm is not None:
+        return reading_sigma_arm(scenario, arm)
     enc = scenario.get("encoder", {})
     cpr = enc.get("counts_per_rev", 0)
     return reading_sigma(enc.get("read_noise_arcsec", 0.0) * ARCSEC,

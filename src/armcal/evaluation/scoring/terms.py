@@ -55,7 +55,13 @@ MASS_FACTORS = (0.8, 1.2)
 def case_nominal(spec: str, scenario: dict):
     """(model, start parameters) of a suite case: the nominal arm's geometry and, for a
     compliance term, its mass model with the scenario's gravity and trigger force (inputs a
-    user knows), never the truth."""
+    user knows), never the truth. On an arm file:
+    :func:`armcal.evaluation.scoring.arms.nominal_arm_model`."""
+    from armcal.evaluation.scoring.arms import case_arm, nominal_arm_model
+
+    arm = case_arm(scenario)
+    if arm is not None:
+        return nominal_arm_model(spec, scenario, arm)
     model = get_model(spec)
     if not model.terms:
         return model, nominal_parameters(model.name)
@@ -76,9 +82,10 @@ def predict(model, params, joints, forces):
                                                                                    joints)
 
 
-def _heldout(base: str):
-    """(joints, true tips, forces) of the dataset's held-out set."""
-    return read_joints_csv(base + HELDOUT_SUFFIX, true_tips=True, forces=True)
+def _heldout(base: str, arm=None):
+    """(joints, true tips, forces) of the dataset's held-out set (the joint columns of
+    ``arm``, an arm file's ArmDescription; None: the paper arm's)."""
+    return read_joints_csv(base + HELDOUT_SUFFIX, true_tips=True, forces=True, arm=arm)
 
 
 def _without(model, x, prefix):
@@ -178,7 +185,7 @@ def _floor_without_priors(problem: Problem, u, case, base: str) -> float | None:
     priors = problem.priors
     problem.set_priors(None)
     try:
-        q = _heldout(base)[0]
+        q = _heldout(base, problem.model.base.arm)[0]
         cov = param_covariance(problem, u, js, length_sigma=0.0)
         return floor(problem, u, q, "heldout", joint_sigma=js, cov=cov).total_um
     finally:
@@ -204,6 +211,6 @@ def extra_metrics(case, model, res, problem: Problem, base: str, truth: dict, x0
         out["term_priors_held"] = sorted(g for g, v in pri["groups"].items() if v["held"])
     if model.terms:
         out["floor_lsq_um"] = _floor_without_priors(problem, res.u, case, base)
-    if model.compliance and case.score.get("mass_sensitivity"):
+    if model.compliance and case.score.get("mass_sensitivity") and model.base.arm is None:
         out.update(_mass_sensitivity(problem, case.method, options, x0, base))
     return out
