@@ -33,15 +33,16 @@ SCENARIO_DIR = Path(__file__).resolve().parent
 
 
 def _f(default, lo=None, hi=None, choices=None, length=None, doc="", required=False,
-       keyed=False):
+       keyed=False, optional=False):
     """A validated field: numeric range [lo, hi], allowed choices, tuple length; a required
     field must be given in the file (its default only serves code). ``keyed``: a tuple of
     tables written as one table per key (``[errors.joints.j3]``), the key in each entry's
-    ``joint`` field."""
+    ``joint`` field. ``optional``: left out of ``Scenario.to_dict()`` while at its default (the
+    keys of arm files: a paper-arm scenario keeps its dictionary, hash and datasets)."""
     return field(
         default=default,
         metadata={"lo": lo, "hi": hi, "choices": choices, "length": length, "doc": doc,
-                  "required": required, "keyed": keyed},
+                  "required": required, "keyed": keyed, "optional": optional},
     )
 
 
@@ -107,9 +108,9 @@ class ErrorsConfig:
     tilt_x_deg: float = _f(0.0, -1.0, 1.0)
     tilt_y_deg: float = _f(0.0, -1.0, 1.0)
     scale_ppm: float = _f(0.0, -10000.0, 10000.0)
-    joints: tuple[JointErrorConfig, ...] = _f((), length=(0, 64), keyed=True,
+    joints: tuple[JointErrorConfig, ...] = _f((), length=(0, 64), keyed=True, optional=True,
                                               doc="arm files: per-joint explicit errors")
-    tool_mm: tuple[float, ...] = _f((0.0, 0.0, 0.0), -5.0, 5.0, length=(3, 3),
+    tool_mm: tuple[float, ...] = _f((0.0, 0.0, 0.0), -5.0, 5.0, length=(3, 3), optional=True,
                                     doc="arm files: explicit error of the tool point")
 
 
@@ -143,9 +144,9 @@ class ComplianceConfig:
     stiffness_scale: float = _f(1.0, 1e-3, 1e6, doc="multiplies every compliance stiffness")
     gravity_m_s2: float = _f(9.81, 0.0, 20.0)
     material: str = _f("", doc="override the links' material (a name in the arm data)")
-    joint_elasticity: bool = _f(True, doc="arm files: the joints' elasticity on")
+    joint_elasticity: bool = _f(True, optional=True, doc="arm files: the joints' elasticity on")
     joints: tuple[JointComplianceConfig, ...] = _f((), length=(0, 64), keyed=True,
-                                                   doc="arm files: per-link settings")
+                                                   optional=True, doc="arm files: per link")
 
 
 @dataclass(frozen=True)
@@ -270,7 +271,8 @@ class Scenario:
     workers: int = _f(1, 1, 256)
     arm: str = _f("paper_arm", doc="a built-in arm (models/data: paper_arm, aacmm7, aacmm6, "
                   "ur5e, panda) or a URDF / MJCF / armcal TOML file")
-    tool_link: str = _f("", doc="arm files: the tool link (URDF) or site (MJCF); '' = default")
+    tool_link: str = _f("", optional=True,
+                        doc="arm files: the tool link (URDF) or site (MJCF); '' = default")
     errors: ErrorsConfig = field(default_factory=ErrorsConfig)
     compliance: ComplianceConfig = field(default_factory=ComplianceConfig)
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
@@ -311,7 +313,8 @@ def _to_plain(obj):
     if is_dataclass(obj):
         return {f.name: (_keyed_plain(getattr(obj, f.name)) if f.metadata.get("keyed")
                          else _to_plain(getattr(obj, f.name)))
-                for f in fields(obj) if f.name != "source"}
+                for f in fields(obj) if f.name != "source"
+                and not (f.metadata.get("optional") and getattr(obj, f.name) == f.default)}
     if isinstance(obj, tuple | list):
         return [_to_plain(v) for v in obj]
     return obj

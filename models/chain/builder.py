@@ -169,7 +169,7 @@ def _add_link(parent, j: int, chain: ChainArm, true: ArmDescription, scales,
             origin = x0 * end
             _add_bending(cur, f"{js.name}_c{s}", u, tube, length, comp, first=(s == 1))
         mine = [point_mass(m, 2 * POINT_RADIUS, p - origin) for m, p in parts
-                if _segment_of(p, end, stations) == s]
+                if m > 0 and _segment_of(p, end, stations) == s]
         _set_inertial(cur, mine or [point_mass(1e-6, 2 * POINT_RADIUS, [0.0, 0.0, 0.0])])
         _visual(cur, x0 * end - origin, x1 * end - origin, radius, rgba)
     return cur, end - origin
