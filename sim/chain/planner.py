@@ -137,7 +137,7 @@ def stylus_directions(normal, max_shank: float, count: int, rng) -> np.ndarray:
 
 def candidates(arm: PlannerArm, target, normal, obstacles, rng, *, n_starts: int,
                max_shank: float, clearance: float, stylus_clearance: float,
-               column_margin: float, joint_margin: float, attempts: int = 8) -> np.ndarray:
+               column_margin: float, joint_margin: float, attempts: int = 16) -> np.ndarray:
     """Feasible nominal configurations (K, n) for a probe-centre ``target`` (3,) [m] whose
     outward surface normal is ``normal`` (3,) (module docstring): per attempt a stylus
     direction and ``n_starts`` starts drawn from ``rng``; empty when no attempt finds one."""
