@@ -47,6 +47,17 @@ def _touches_per_s(prober, tasks, min_seconds: float) -> float:
             return n / dt
 
 
+def chain_prober(name: str):
+    """(prober, touches) of a built-in scenario of an arm file (the chain simulator)."""
+    from armcal.scenarios.schema import load_scenario
+    from armcal.sim.chain.probing import ChainProber
+    from armcal.sim.chain.world import build_chain_world
+    from armcal.sim.probing import touch_tasks
+
+    world = build_chain_world(load_scenario(name))
+    return ChainProber(world), touch_tasks(world)
+
+
 def run(min_seconds: float = 1.0) -> dict:
     from armcal.scenarios.schema import load_scenario
     from armcal.sim import probing
@@ -55,18 +66,21 @@ def run(min_seconds: float = 1.0) -> dict:
     world = build_world(load_scenario("compliant"))
     prober = probing.Prober(world)
     tasks = probing.touch_tasks(world)
+    arm7, tasks7 = chain_prober("aacmm7-realistic")  # 7 axes, compliant, gravity, force
     compiled = probing.candidates
-    best, base = 0.0, 0.0
+    best, base, best7 = 0.0, 0.0, 0.0
     try:
         for _ in range(2):  # alternate, best of two each (shared machine)
             best = max(best, _touches_per_s(prober, tasks, min_seconds))
+            best7 = max(best7, _touches_per_s(arm7, tasks7, min_seconds))
             probing.candidates = numpy_candidates
             base = max(base, _touches_per_s(prober, tasks, min_seconds))
             probing.candidates = compiled
     finally:
         probing.candidates = compiled
     return {"touches_per_s": best, "touches_per_s_numpy_planner": base,
-            "touches_speedup_vs_numpy_planner": best / base, "touches_threads": 1}
+            "touches_speedup_vs_numpy_planner": best / base, "touches_threads": 1,
+            "touches_per_s_aacmm7": best7, "touches_aacmm7_vs_paper_arm": best7 / best}
 
 
 if __name__ == "__main__":

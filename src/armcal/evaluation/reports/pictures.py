@@ -60,16 +60,22 @@ def scene_inputs(dataset_path: str, n_postures: int = 4):
 
 
 def _scene(world, travel, joints_true, tips, labels, n_postures: int):
-    """:func:`scene_inputs` of a world and its touches: travel (N,) [m], ideal joints (N, 4),
+    """:func:`scene_inputs` of a world and its touches: travel (N,) [m], ideal joints (N, n),
     true probe centres (N, 3) [m], labels (N,)."""
     model = stage(world.spec(with_artifacts=True),
                   world.scenario.planner.table_z_mm * 1e-3).compile()
     n = len(tips)
     idx = np.unique(np.linspace(0, n - 1, max(1, n_postures)).round().astype(int))
-    postures = np.column_stack([np.asarray(travel)[idx], np.asarray(joints_true)[idx, 1:]])
+    chain = getattr(world, "chain", None)  # an arm file: its joints, true travel
+    if chain is None:
+        postures = np.column_stack([np.asarray(travel)[idx], np.asarray(joints_true)[idx, 1:]])
+        names = ("d0", "theta1", "theta2", "theta3")
+    else:
+        postures = np.asarray(joints_true)[idx] * world.travel_scales
+        names = chain.arm.joint_names
     title = (f"{world.scenario.name} (seed {world.seed}): {n} touches on "
              f"{len(set(labels))} targets; {len(idx)} touch postures")
-    return model, qposes_for(model, postures), np.asarray(tips), title
+    return model, qposes_for(model, postures, names), np.asarray(tips), title
 
 
 def scene_png(dataset_path: str, out, n_postures: int = 4, backend: str | None = None,

@@ -11,6 +11,7 @@ import numpy as np
 
 from armcal.calib.errors import ArmcalError
 from armcal.calib.io.atomic import atomic_write_text
+from armcal.evaluation.reports.arms import arms_sections
 from armcal.evaluation.reports.figures import save_png
 from armcal.evaluation.reports.stats import mean_ci, percentile_ci
 from armcal.evaluation.reports.tables import axes_label, group, mean_sd_cell
@@ -319,6 +320,7 @@ def write_report(directory: str | Path) -> Path:
         if iso:
             lines += ["## ISO tests", ""] + iso + [""]
         lines += terms_sections(ok, d)
+        lines += arms_sections(ok, manifest)
     if ok:
         from armcal.evaluation.design.suites import BUDGET_NOTE, budget_plots, budget_table
 
