@@ -37,6 +37,25 @@ def _metrics(d: Path) -> dict:
             for r in read_results(d / "results.jsonl")}
 
 
+def _applies(spec: str, arm: str) -> bool:
+    """Whether a model spec exists for a built-in arm (docs/arms.md): the paper arm's bases
+    include rpy+ and its terms no elastic one; an arm file's bases exclude rpy+."""
+    base, _, terms = spec.partition(":")
+    if arm == "paper_arm":
+        return "elastic" not in terms
+    return base != "rpy+"
+
+
+def _variant_arm(path: Path, d: dict, name: str) -> str:
+    v = d.get("variants", {}).get(name, {})
+    if "arm" in v:
+        return v["arm"]
+    base = v.get("base", d["base"])
+    p = path.parent / base if (path.parent / base).exists() else \
+        SUITES.parent / f"{base}.toml"
+    return tomllib.loads(p.read_text()).get("arm", "paper_arm")
+
+
 @pytest.mark.parametrize("path", sorted(SUITES.glob("*.toml")), ids=lambda p: p.stem)
 def test_builtin_suites_expand_with_stable_ids(path):
     a = load_suite(path)
@@ -44,10 +63,12 @@ def test_builtin_suites_expand_with_stable_ids(path):
     assert [c.case_id for c in a.cases] == [c.case_id for c in b.cases]
     assert len({c.case_id for c in a.cases}) == len(a.cases) > 0
     d = tomllib.loads(path.read_text())
-    n = len(d.get("seeds", [0])) * len(d.get("models", ["rpy"])) * len(d.get("methods", ["lm"]))
+    per = len(d.get("seeds", [0])) * len(d.get("methods", ["lm"]))
     for vals in d.get("grid", {}).values():
-        n *= len(vals)
-    n *= max(1, len(d.get("variants", {})))
+        per *= len(vals)
+    models = d.get("models", ["rpy"])
+    n = sum(per * sum(_applies(m, _variant_arm(path, d, v)) for m in models)
+            for v in (d.get("variants") or {"": {}}))
     assert len(a.cases) == n
 
 
