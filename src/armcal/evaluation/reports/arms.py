@@ -57,7 +57,9 @@ def _paired(a: dict, b: dict, key: str):
         return np.sqrt(np.mean(u**2, axis=axis)) / np.sqrt(np.mean(v**2, axis=axis))
 
     r = float(stat(x, y))
-    if len(seeds) < 3 or np.ptp(x / y) == 0:
+    if len(seeds) >= 2 and np.ptp(x / y) == 0:  # the same numbers: no spread to resample
+        return r, r, r, len(seeds)
+    if len(seeds) < 3:
         return r, math.nan, math.nan, len(seeds)
     lo, hi = percentile_ci((x, y), stat, paired=True)
     return r, lo, hi, len(seeds)

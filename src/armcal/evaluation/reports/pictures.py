@@ -245,7 +245,8 @@ def report_pictures(directory, records) -> list[tuple[str, str, str]]:
         done = scene_png(str(ds), d / "scene.png")
         made.append(("Scenario", "scene.png", f"Rendered with the {done.detail}; red dots: "
                      "touch points (true probe centres)."))
-        models = list(dict.fromkeys(r["model"] for r in records))
+        key = records[0].get("dataset_key")  # the models that ran on that dataset (its arm's)
+        models = list(dict.fromkeys(r["model"] for r in records if r.get("dataset_key") == key))
         ranks = identifiability_png(singular_values(str(ds), models), d / "identifiability.png")
         made.append(("Identifiability", "identifiability.png",
                      "Touches of dataset " + ds.stem + ": " + ", ".join(
