@@ -181,13 +181,36 @@ def test_encoder_systematic_error_inverts_and_quantises():
 
 @pytest.mark.parametrize("name", builtin_scenarios())
 def test_shipped_scenes_compile_and_step_without_warnings(name):
-    w = build_world(load_scenario(name))
+    from armcal.sim import ChainWorld
+    from armcal.sim import build_world as build_any_world
+
+    w = build_any_world(load_scenario(name))
     for spec in (w.spec(with_artifacts=True), w.nominal_spec(with_artifacts=True)):
         m = spec.compile()
         d = mujoco.MjData(m)
-        d.qpos[m.joint("d0").qposadr[0]] = 0.2
-        d.qpos[m.joint("theta3").qposadr[0]] = 1.0
+        if isinstance(w, ChainWorld):  # an arm file: every joint off its zero
+            for js, v in zip(w.arm.joints, w.arm.ranges.mean(1) + 0.3, strict=True):
+                d.qpos[m.joint(js.name).qposadr[0]] = v
+        else:
+            d.qpos[m.joint("d0").qposadr[0]] = 0.2
+            d.qpos[m.joint("theta3").qposadr[0]] = 1.0
         for _ in range(500):
             mujoco.mj_step(m, d)
         assert all(d.warning[i].number == 0 for i in range(len(d.warning))), name
         assert np.all(np.isfinite(d.qpos))
+
+
+@pytest.mark.parametrize("harmonics", [(2, 3, 4), (2, 5), (3,)])
+def test_every_harmonic_the_scenario_lists_is_simulated(harmonics):
+    """The reading error of every angle encoder of a scenario has a component at each
+    graduation harmonic it lists and at the eccentricity's first, and nowhere else
+    (spectrum of the error over one turn)."""
+    sc = load_scenario("complete").replace({"encoder": {
+        "graduation_harmonics": list(harmonics), "graduation_arcsec": 1.0,
+        "eccentricity_arcsec": 5.0}})
+    theta = np.linspace(0.0, 2 * np.pi, 512, endpoint=False)
+    for e in build_world(sc, 3).encoders.angles:
+        amp = np.abs(np.fft.rfft(e.systematic(theta))) * 2 / len(theta) / ARCSEC
+        present = {k for k in range(1, 20) if amp[k] > 1e-3}
+        assert present == {1, *harmonics}, (present, amp[:8])
+        assert amp[1] == pytest.approx(5.0, rel=1e-9)

@@ -24,7 +24,10 @@ class CalibrationResult:
     residuals: (m,) unweighted residuals [m] at the solution (touch order of the Problem);
     covariance: (P, P) covariance of the parameters on the identifiable subspace (zeros for
     fixed parameters and unidentifiable directions), None where not meaningful;
-    rank / n_unknowns: of the column-scaled Jacobian at the solution.
+    rank / n_unknowns: of the column-scaled Jacobian at the solution;
+    problem: the problem as solved -- the calibrator's own copy of the one it was given (which
+    it never changes), with the loads' reference at the solution and the terms' priors it
+    used: what covariance, rank and floors at the solution are computed with.
     """
 
     method: str
@@ -48,6 +51,7 @@ class CalibrationResult:
     extra: dict = field(default_factory=dict)
     #: {instrument label: (R (3, 3), t (3,) [m])}: registrations of external measurements
     registrations: dict = field(default_factory=dict)
+    problem: Problem | None = field(default=None, repr=False, compare=False)
 
     @property
     def rms_um(self) -> float:
@@ -106,6 +110,7 @@ def finish(problem: Problem, u: np.ndarray, *, method: str, status: str, message
         seconds=time.perf_counter() - started,
         extra=extra or {},
         registrations=_registrations(problem, u),
+        problem=problem.copy(),
     )
 
 

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from armcal.evaluation.reports.stats import percentile_ci
+from armcal.evaluation.reports.stats import percentile_ci, pooled_ratio
 
 #: a model "does not fit" when the lower bound of its f ratio to the best exceeds this
 NO_FIT = 1.5
@@ -82,8 +82,6 @@ def _row(model, by_seed, best, best_seeds) -> dict:
     h = np.array([r["heldout_rms_um"] for r in by_seed.values()])
     pairs = [(r["heldout_rms_um"], r["floor_um"]) for r in by_seed.values()
              if r.get("floor_um")]
-    from armcal.evaluation.reports.report import pooled_ratio
-
     ratio_f = pooled_ratio(list(by_seed.values())) if pairs else (math.nan,) * 3 + (0,)
     x, lo, hi, _ = _paired(by_seed, best_seeds, "heldout_rms_um")
     fx, flo, fhi, _ = _paired(by_seed, best_seeds, "train_rms_um")

@@ -23,30 +23,49 @@ executor or the number of workers.
 
 from __future__ import annotations
 
-import json
+import math
 import os
 import sys
 import threading
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from armcal.calib.errors import ArmcalError
-from armcal.calib.io.atomic import OutputError, atomic_write_text, output_error
+from armcal.calib.io.atomic import OutputError, atomic_write_text, recorded_outputs
 from armcal.calib.io.jsonfile import dumps
+from armcal.evaluation.runs.checksums import NAME as CHECKSUMS
+from armcal.evaluation.runs.checksums import (
+    Checksums,
+    DamagedFileError,
+    describe,
+    stale_group,
+    verify_group,
+)
 from armcal.evaluation.runs.folder import (
     FolderLock,
     check_folder,
     claim_folder,
+    own_subfolder,
     remove_fresh_folder,
     remove_stale_temporaries,
 )
-from armcal.evaluation.runs.results import ResultsFile, read_manifest, read_results
-from armcal.evaluation.runs.suite import CASE_FIELDS, Case, Suite
+from armcal.evaluation.runs.results import (
+    HASHED_KEYS,
+    ResultsFile,
+    is_bound,
+    read_manifest,
+    read_results,
+    with_suite_hash,
+)
+from armcal.evaluation.runs.suite import Case, Suite
+from armcal.scenarios.schema import Scenario
 
 __all__ = ["DaskExecutor", "FolderLock", "LocalExecutor", "ResultsFile", "case_task",
-           "pin_threads", "read_manifest", "read_results", "run_suite", "simulate_task"]
+           "one_thread_for_workers", "pin_threads", "read_manifest", "read_results",
+           "run_suite", "simulate_task"]
 
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                "NUMBA_NUM_THREADS")
@@ -68,6 +87,23 @@ def pin_threads() -> None:
         threadpool_limits(1)
     except ImportError:  # pragma: no cover
         pass
+
+
+@contextmanager
+def one_thread_for_workers() -> Iterator[None]:
+    """While the block runs, the BLAS/OpenMP thread variables are 1 in this process's
+    environment, so that every worker process started in it (forkserver, Dask) inherits them
+    before it imports numpy; afterwards the caller's environment is as it was."""
+    saved = {v: os.environ.get(v) for v in THREAD_VARS[:3]}
+    os.environ.update({v: "1" for v in saved})
+    try:
+        yield
+    finally:
+        for v, old in saved.items():
+            if old is None:
+                os.environ.pop(v, None)
+            else:
+                os.environ[v] = old
 
 
 def watch_parent(pid: int) -> None:
@@ -102,23 +138,32 @@ def watch_parent(pid: int) -> None:
 
 
 def init_worker(parent_pid: int) -> None:
-    """Pool worker initialiser: one BLAS thread, and exit when the parent dies."""
+    """Pool worker initialiser: one BLAS thread, exit when the parent dies, and leave
+    Ctrl-C and SIGTERM sent to the whole process group to the parent (which stops the
+    workers itself: no traceback from every worker, one line from the parent)."""
+    import signal
+
     pin_threads()
     watch_parent(parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 # ------------------------------------------------------------------------ worker tasks
-def simulate_task(key: str, scenario: dict, seed: int, path: str, heldout: int,
+def simulate_task(key: str, scenario: Scenario, seed: int, path: str, heldout: int,
                   iso: bool) -> dict:
-    """Simulate one dataset into ``path`` (atomic). Returns {key, ok, error, seconds}; a
-    failure to write (disk full, ...) is ``fatal``: it stops the run, nothing is recorded."""
+    """Simulate one dataset into ``path`` (atomic). Returns {key, ok, error, seconds, files}
+    (``files``: the checksums of what it wrote, ``runs.checksums.describe``); a failure to
+    write (disk full, ...) is ``fatal``: it stops the run, nothing is recorded."""
     pin_threads()
     t = time.perf_counter()
-    out = {"key": key, "ok": False, "error": None, "fatal": None}
+    out = {"key": key, "ok": False, "error": None, "fatal": None, "files": {}}
     try:
         from armcal.evaluation.scoring.case import prepare_dataset
 
-        prepare_dataset(scenario, seed, path[: -len(".mcap")], heldout, iso)
+        with recorded_outputs() as written:
+            prepare_dataset(scenario, seed, path[: -len(".mcap")], heldout, iso)
+        out["files"] = describe(Path(path).parents[1], written)
         out["ok"] = True
     except OutputError as e:
         out["fatal"] = str(e)
@@ -129,23 +174,39 @@ def simulate_task(key: str, scenario: dict, seed: int, path: str, heldout: int,
     return {**out, "seconds": time.perf_counter() - t}
 
 
-def case_head(case: dict) -> dict:
-    """The identifying fields every result line starts with."""
-    return {k: case[k] for k in CASE_FIELDS}
+def _non_finite(x, key: str = "") -> list[str]:
+    """The fields of a result holding NaN or an infinity (nested values: their top key)."""
+    if isinstance(x, float):
+        return [] if math.isfinite(x) else [key]
+    if isinstance(x, dict):
+        return [k2 for k, v in x.items() for k2 in _non_finite(v, key or k)]
+    if isinstance(x, list | tuple):
+        return [k2 for v in x for k2 in _non_finite(v, key)]
+    return []
 
 
-def case_task(case: dict, dataset_path: str) -> dict:
-    """Calibrate and score one case. Never raises: failures become status 'failed' (a
-    failure to write is ``fatal`` instead, see :func:`simulate_task`)."""
+def case_task(case: Case, dataset_path: str, expected: dict | None = None) -> dict:
+    """Calibrate and score one case, after checking its dataset's files against
+    ``expected`` (their checksums, ``runs.checksums``). Never raises: failures become
+    status 'failed' (a failure to write, or a damaged file, is ``fatal`` instead, see
+    :func:`simulate_task`); ``files``: the checksums of the files it wrote."""
     pin_threads()
     t = time.perf_counter()
-    head = case_head(case)
+    head = case.head()
+    folder = Path(dataset_path).parents[1]
     try:
         from armcal.evaluation.scoring.case import score_case
 
-        metrics = score_case(Case.from_dict(case), dataset_path)
-        return {**head, "status": "ok", **metrics, "case_seconds": time.perf_counter() - t}
-    except OutputError as e:
+        if expected is not None:
+            verify_group(folder, "datasets", case.dataset_key, expected)
+        with recorded_outputs() as written:
+            metrics = score_case(case, dataset_path)
+        bad = sorted(set(_non_finite(metrics)))
+        if bad:
+            raise ArmcalError(f"metric(s) {', '.join(bad)} not finite (NaN or infinite)")
+        return {**head, "status": "ok", **metrics, "case_seconds": time.perf_counter() - t,
+                "files": describe(folder, written)}
+    except (OutputError, DamagedFileError) as e:
         return {**head, "status": "fatal", "error": str(e)}
     except Exception as e:
         msg = str(e) if isinstance(e, ArmcalError) else f"{type(e).__name__}: {e}"
@@ -185,12 +246,14 @@ class LocalExecutor:
         return wait(pending, return_when=FIRST_COMPLETED)
 
     def close(self, cancel: bool = False):
-        self.pool.shutdown(wait=True, cancel_futures=True)
-
-
-def _stop_http_server(dask_worker) -> None:
-    """Run on every Dask worker of a private cluster: close its HTTP port."""
-    dask_worker.http_server.stop()
+        """Shut the pool down: ``cancel`` (a run that stopped: an error, SIGTERM) drops the
+        tasks not yet started and kills the workers of those in flight (they ignore SIGTERM,
+        :func:`init_worker`); else every submitted task finishes first."""
+        if cancel:
+            procs = getattr(self.pool, "_processes", None) or {}  # the pool's own workers
+            for p in list(procs.values()):
+                p.kill()
+        self.pool.shutdown(wait=True, cancel_futures=cancel)
 
 
 class DaskExecutor:
@@ -200,18 +263,19 @@ class DaskExecutor:
     The LocalCluster is private: TLS with temporary credentials made for this run
     (``Security.temporary()``: only this process holds the key, so no other process on the
     machine can connect and run code in the workers), listening on 127.0.0.1 only, and no
-    HTTP dashboard unless ``dashboard`` (then on 127.0.0.1:8787). A remote ``address`` uses
-    the security of the dask configuration (docs/integrity.md)."""
+    HTTP server in any of its processes unless ``dashboard`` (then the dashboard on
+    127.0.0.1:8787; ``runs.dask_private``). A remote ``address`` uses the security of the
+    dask configuration (docs/integrity.md)."""
 
     def __init__(self, workers: int, address: str | None, dashboard: bool = False):
         try:
-            import dask
-            from dask.distributed import Client, LocalCluster
+            from dask.distributed import Client
             from distributed.security import Security
         except ImportError:
             raise ArmcalError("--executor dask needs dask.distributed: "
                               "pip install 'armcal[dask]'") from None
         self.cluster = None
+        self.unfinished: set = set()  # submitted futures not yet seen done
         if address:
             try:
                 self.client = Client(address, timeout="20s")
@@ -226,54 +290,67 @@ class DaskExecutor:
         except ImportError:
             raise ArmcalError("--executor dask needs the cryptography package for its TLS "
                               "credentials: pip install 'armcal[dask]'") from None
-        quiet_http = {} if dashboard else {"distributed.scheduler.http.routes": [],
-                                           "distributed.worker.http.routes": []}
-        with dask.config.set(quiet_http):
-            self.cluster = LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True,
-                host="127.0.0.1", protocol="tls://", security=security,
-                dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0",
-                worker_dashboard_address=None)
+        from armcal.evaluation.runs.dask_private import private_cluster
+
+        self.cluster = private_cluster(workers, security, dashboard)
         self.client = Client(self.cluster, security=security)
-        if not dashboard:  # no HTTP server at all (dask always starts one, even empty)
-            self.cluster.scheduler.http_server.stop()
-            self.client.run(_stop_http_server)
 
     def submit(self, fn: Callable, *args):
-        return self.client.submit(fn, *args, pure=False)
+        future = self.client.submit(fn, *args, pure=False)
+        self.unfinished.add(future)
+        return future
 
-    @staticmethod
-    def wait_first(pending: set):
+    def wait_first(self, pending: set):
         from dask.distributed import wait
 
         done, not_done = wait(list(pending), return_when="FIRST_COMPLETED")
+        self.unfinished -= set(done)
         return set(done), set(not_done)
 
     def close(self, cancel: bool = False):
+        """Close the client (and the private cluster): ``cancel`` drops the tasks not yet
+        finished (a run that stopped), else every submitted task finishes first."""
+        from dask.distributed import wait
+
+        if cancel:
+            self.client.cancel(list(self.unfinished))
+        else:
+            wait(list(self.unfinished))
         self.client.close()
         if self.cluster is not None:
             self.cluster.close()
 
 
 # -------------------------------------------------------------------------------- run
-def _check_resumable(out: Path, suite: Suite) -> bool:
-    """On resume, suite.json must describe the same suite: the same cases (ids, datasets,
-    order) and, for a compact manifest, the same shared content (scenario, calibrate, score
-    options), since case ids do not change with those. True when it is already the
-    manifest this run would write."""
+def _check_resumable(out: Path, new: dict) -> bool:
+    """On resume, suite.json must describe the same suite: the same ``suite_hash`` (cases,
+    datasets, order, scenario, calibrate and score options; ``results.with_suite_hash``).
+    A folder with results or checksums but no suite.json, or whose suite.json an older armcal
+    wrote (results not bound to it, files without checksums), is refused: nothing is adopted
+    that cannot be checked. True when suite.json is already the manifest ``new``."""
     if not (out / "suite.json").exists():
+        left = [n for n in ("results.jsonl", "checksums.jsonl") if (out / n).exists()]
+        if (out / "datasets").is_dir() and any((out / "datasets").iterdir()):
+            left.append("datasets/")
+        if left:
+            raise ArmcalError(f"{out}: holds {', '.join(left)} but no suite.json: armcal "
+                              "cannot tell which suite made them, so it adopts none; run into "
+                              "a new folder")
         return False
     old = read_manifest(out)
-    new = json.loads(json.dumps(suite.manifest()))
-    if old.get("format") == new["format"]:
-        keys = ("base_scenario", "variants", "calibrate", "score", "cases")
-        differ = [k for k in keys if old.get(k) != new[k]]
-    else:  # format 1: every case with its scenario, calibrate and score options
-        full = json.loads(json.dumps([c.to_dict() for c in suite.cases]))
-        differ = [] if old["cases"] == full else ["cases"]
-    if differ:
+    if not is_bound(old):
+        raise ArmcalError(f"{out / 'suite.json'}: format {old.get('format', 1)}, written by "
+                          "an older armcal: its results are not bound to the suite and its "
+                          "files carry no checksums, so --resume cannot check them; run the "
+                          "suite into a new folder (armcal report still reads this one)")
+    if old["suite_hash"] != new["suite_hash"]:
+        differ = [k for k in HASHED_KEYS if old.get(k) != new.get(k)] or ["suite_hash"]
         raise ArmcalError(f"{out}: was made by a different suite definition ({', '.join(differ)} "
                           "differ); resume needs the same suite file")
+    results = out / "results.jsonl"
+    if results.exists() and results.stat().st_size and not (out / CHECKSUMS).exists():
+        raise ArmcalError(f"{out}: holds results but no {CHECKSUMS}: the files they depend on "
+                          "cannot be checked (removed?); run into a new folder")
     return old == new
 
 
@@ -282,45 +359,53 @@ class _Stop(Exception):
 
 
 def _run_pipelined(ex, todo: list[Case], datasets: Path, results: ResultsFile,
-                   progress: bool) -> int:
+                   checksums: Checksums, progress: bool) -> int:
     """Simulate missing datasets and run cases on ``ex``; a dataset's cases are submitted as
-    soon as it is written (no barrier between the phases). Returns the number failed."""
+    soon as it is written (no barrier between the phases). A dataset exists when its MCAP
+    (written last) is there and checksums.jsonl vouches for it; the files of any other (a
+    killed run's, or one whose MCAP was deleted) are removed and made again. Returns the
+    number failed."""
     from tqdm import tqdm
 
     by_key: dict[str, list[Case]] = {}
     for c in todo:
         by_key.setdefault(c.dataset_key, []).append(c)
-    bar = tqdm(total=len(todo), desc="cases", unit="case", file=sys.stderr,
-               disable=not progress, dynamic_ncols=True)
+    bar = tqdm(total=len(todo), desc="cases", unit="case", file=sys.stderr,  # on a terminal
+               disable=not (progress and sys.stderr.isatty()), dynamic_ncols=True)
     pending: dict = {}  # future -> ("sim", key) | ("case", None)
 
     def submit_cases(key):
+        expected = checksums.group("datasets", key)
         for c in by_key[key]:
-            f = ex.submit(case_task, c.to_dict(), str(datasets / f"{key}.mcap"))
+            f = ex.submit(case_task, c, str(datasets / f"{key}.mcap"), expected)
             pending[f] = ("case", None)
 
     for key, cases in by_key.items():
-        if (datasets / f"{key}.mcap").exists():
+        if f"datasets/{key}.mcap" in checksums.entries and \
+                (datasets / f"{key}.mcap").exists():
             submit_cases(key)
         else:
+            stale_group(datasets.parent, "datasets", key)
             c = cases[0]
             f = ex.submit(simulate_task, key, c.scenario, c.seed,
-                          str(datasets / f"{key}.mcap"), c.score["heldout"],
-                          bool(c.score.get("iso", True)))
+                          str(datasets / f"{key}.mcap"), c.score["heldout"], c.score["iso"])
             pending[f] = ("sim", key)
     n_failed = 0
     try:
         while pending:
             done, _ = ex.wait_first(set(pending))
             for f in done:
-                n_failed += _collect(f, pending.pop(f), results, by_key, submit_cases, bar)
+                n_failed += _collect(f, pending.pop(f), results, checksums, by_key,
+                                     submit_cases, bar)
     finally:
         bar.close()
     return n_failed
 
 
-def _collect(f, task, results: ResultsFile, by_key, submit_cases, bar) -> int:
-    """Record a finished future's outcome; returns the number of failed cases recorded."""
+def _collect(f, task, results: ResultsFile, checksums: Checksums, by_key, submit_cases,
+             bar) -> int:
+    """Record a finished future's outcome (the checksums of the files it wrote first, then
+    what depends on them); returns the number of failed cases recorded."""
     kind, key = task
     try:
         r = f.result()
@@ -331,37 +416,69 @@ def _collect(f, task, results: ResultsFile, by_key, submit_cases, bar) -> int:
     if kind == "case":
         if r["status"] == "fatal":
             raise _Stop(r["error"])
+        checksums.record(r.pop("files", {}))
         results.append(r)
         bar.update(1)
         return int(r["status"] != "ok")
     if r["fatal"]:
         raise _Stop(r["fatal"])
     if r["ok"]:
+        checksums.record(r["files"])
         submit_cases(key)
         return 0
     for c in by_key[key]:
-        results.append({**case_head(c.to_dict()), "status": "failed",
+        results.append({**c.head(), "status": "failed",
                         "error": f"simulation: {r['error']}"})
         bar.update(1)
     return len(by_key[key])
 
 
+def _run_on(executor: str, workers: int, scheduler, dashboard, todo: list[Case], out: Path,
+            results: ResultsFile, checksums: Checksums, progress: bool) -> int:
+    """Run ``todo`` on a new executor, closed afterwards (when the run stops early the tasks
+    not yet started are dropped and those in flight stopped). Returns the number of failed
+    cases."""
+    ex = DaskExecutor(workers, scheduler, dashboard) if executor == "dask" \
+        else LocalExecutor(workers)
+    finished = False
+    try:
+        n_failed = _run_pipelined(ex, todo, out / "datasets", results, checksums, progress)
+        finished = True
+        return n_failed
+    except _Stop as e:
+        raise OutputError(f"{e}; the run stopped: the {len(results.records)} result(s) "
+                          "recorded are kept: fix the cause, then run again with "
+                          "--resume") from None
+    finally:
+        ex.close(cancel=not finished)
+
+
 def run_suite(suite: Suite, out_dir: str | Path, workers: int = 1, executor: str = "local",
               scheduler: str | None = None, resume: bool = False,
-              progress: bool = True, dashboard: bool = False) -> dict:
+              progress: bool = True, dashboard: bool = False,
+              retry_failed: bool = False) -> dict:
     """Run (or resume) ``suite`` into ``out_dir`` under the folder's lock. Returns a summary
-    dict. A fresh run that fails before producing anything removes its folder again."""
+    dict. A fresh run that fails before producing anything removes its folder again.
+    ``retry_failed`` (with ``resume``): the cases recorded as failed run again."""
     out = Path(out_dir)
     if workers < 1:
         raise ArmcalError(f"--workers: expected >= 1, got {workers}")
     if executor not in ("local", "dask"):
         raise ArmcalError(f"--executor: expected local or dask, got {executor!r}")
+    if retry_failed and not resume:
+        raise ArmcalError("--retry-failed: needs --resume (a fresh run has no failed cases)")
     created = claim_folder(out, resume)
-    if not created:
-        check_folder(out)  # before the lock file is made in a folder that is not a run's
-    lock = FolderLock(out)
     try:
-        return _run_locked(suite, out, workers, executor, scheduler, progress, dashboard)
+        if not created:
+            check_folder(out)  # before the lock file is made in a folder that is not a run's
+        lock = FolderLock(out)
+    except BaseException:
+        if created:
+            remove_fresh_folder(out)
+        raise
+    try:
+        return _run_locked(suite, out, workers, executor, scheduler, progress, dashboard,
+                           retry_failed)
     except BaseException:
         if created:
             remove_fresh_folder(out)
@@ -370,37 +487,40 @@ def run_suite(suite: Suite, out_dir: str | Path, workers: int = 1, executor: str
         lock.release()
 
 
-def _run_locked(suite: Suite, out: Path, workers: int, executor: str, scheduler, progress,
-                dashboard) -> dict:
-    started = time.perf_counter()
+def _open_run_files(suite: Suite, out: Path, retry_failed: bool):
+    """(manifest, Checksums, ResultsFile) of a locked run folder, checked: the folder
+    (no link, FIFO or device), the manifest against the suite, the result lines against the
+    manifest; suite.json written when new, stale temporaries removed."""
     check_folder(out)
-    same = _check_resumable(out, suite)
+    manifest = with_suite_hash(suite.manifest())
+    same = _check_resumable(out, manifest)
     remove_stale_temporaries(out)
     if not same:
-        atomic_write_text(out / "suite.json", dumps(suite.manifest()))
+        atomic_write_text(out / "suite.json", dumps(manifest))
+    own_subfolder(out, "datasets")
+    checksums = Checksums(out)
     try:
-        (out / "datasets").mkdir(exist_ok=True)
-    except OSError as e:
-        raise output_error(out / "datasets", e) from None
-    results = ResultsFile(out / "results.jsonl")
+        results = ResultsFile(out / "results.jsonl", manifest, retry_failed)
+    except BaseException:
+        checksums.close()
+        raise
+    return manifest, checksums, results
+
+
+def _run_locked(suite: Suite, out: Path, workers: int, executor: str, scheduler, progress,
+                dashboard, retry_failed: bool = False) -> dict:
+    started = time.perf_counter()
+    _, checksums, results = _open_run_files(suite, out, retry_failed)
     try:
         done = {r["case_id"] for r in results.records}
         todo = [c for c in suite.cases if c.case_id not in done]
-        for v in THREAD_VARS[:3]:
-            os.environ[v] = "1"  # inherited by every worker process
-        ex = DaskExecutor(workers, scheduler, dashboard) if executor == "dask" \
-            else LocalExecutor(workers)
-        try:
-            n_failed = _run_pipelined(ex, todo, out / "datasets", results, progress)
-        except _Stop as e:
-            raise OutputError(f"{e}; the run stopped: the {len(results.records)} result(s) "
-                              "recorded are kept: fix the cause, then run again with "
-                              "--resume") from None
-        finally:
-            ex.close()
+        with one_thread_for_workers():
+            n_failed = _run_on(executor, workers, scheduler, dashboard, todo, out, results,
+                               checksums, progress)
         recorded = results.records
     finally:
         results.close()
+        checksums.close()
     total = len(suite.cases)
     return {"cases": total, "ran": len(todo), "skipped": total - len(todo),
             "failed_this_run": n_failed,

@@ -31,8 +31,8 @@ Suite TOML::
     iso = true                       # ISO 10360-12-style tests on the calibrated arm
 
 Every case has a stable id derived from its content (same file -> same ids) and a dataset key
-(the scenario's content hash and seed): cases that differ only in model or method share one
-simulated dataset.
+(the scenario's content hash -- of what differs from the schema's defaults -- and seed): cases
+that differ only in model or method share one simulated dataset.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ from pathlib import Path
 
 from armcal.calib import get_model
 from armcal.calib.errors import ArmcalError
-from armcal.scenarios.schema import SCENARIO_DIR
+from armcal.scenarios.schema import SCENARIO_DIR, Scenario
 
 SUITE_DIR = SCENARIO_DIR / "suites"
 TOP_KEYS = {"name", "description", "base", "seeds", "models", "methods", "overrides", "grid",
@@ -59,8 +59,9 @@ MAX_CASES = 100_000
 MAX_SEED = 2**63 - 1
 HELDOUT_RANGE = (10, 1_000_000)
 LOSS_SCALE_UM_RANGE = (0.0, 1e6)  # exclusive, inclusive
-#: format of the compact suite.json (format 1: every case with its full scenario)
-MANIFEST_FORMAT = 2
+#: format of the compact suite.json (format 1: every case with its full scenario; 2: compact;
+#: 3: compact, with its suite_hash, result lines bound to it, files in checksums.jsonl)
+MANIFEST_FORMAT = 3
 
 
 def available_methods() -> list[str]:
@@ -76,11 +77,13 @@ def _digest(obj) -> str:
 
 @dataclass(frozen=True)
 class Case:
-    """One calibration to run and score."""
+    """One calibration to run and score. Its ``scenario`` is the validated, frozen
+    :class:`Scenario`: the runner hands the case to its workers as it is (pickled once per
+    task), and the simulator and the scorer read its fields."""
 
     case_id: str
     dataset_key: str
-    scenario: dict  # full scenario dictionary (scenario_from_dict accepts it)
+    scenario: Scenario
     seed: int
     model: str
     method: str
@@ -90,14 +93,16 @@ class Case:
     score: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
+        """The case as plain data (the scenario as ``Scenario.to_dict()``): format 1 of
+        ``suite.json`` listed cases so."""
         return {"case_id": self.case_id, "dataset_key": self.dataset_key,
-                "scenario": self.scenario, "seed": self.seed, "model": self.model,
+                "scenario": self.scenario.to_dict(), "seed": self.seed, "model": self.model,
                 "method": self.method, "variant": self.variant, "axes": self.axes,
                 "calibrate": self.calibrate, "score": self.score}
 
-    @classmethod
-    def from_dict(cls, d: dict) -> Case:
-        return cls(**d)
+    def head(self) -> dict:
+        """The identifying fields every result line starts with (:data:`CASE_FIELDS`)."""
+        return {k: getattr(self, k) for k in CASE_FIELDS}
 
 
 #: the per-case fields of the compact suite.json (everything else is shared)
@@ -131,13 +136,13 @@ class Suite:
                 "cases": [{k: getattr(c, k) for k in CASE_FIELDS} for c in self.cases]}
 
 
-def case_scenario(manifest: dict, entry: dict) -> dict:
-    """The full scenario of a case entry of a compact ``suite.json`` (as the runner had it)."""
+def case_scenario(manifest: dict, entry: dict) -> Scenario:
+    """The scenario of a case entry of a compact ``suite.json`` (as the runner had it)."""
     from armcal.scenarios.schema import merge, scenario_from_dict
 
     base = manifest.get("variant_bases", {}).get(entry["variant"], manifest["base_scenario"])
     d = merge(merge(base, manifest["variants"][entry["variant"]]), entry["axes"])
-    return scenario_from_dict(d, f"suite.json case {entry['case_id']}").to_dict()
+    return scenario_from_dict(d, f"suite.json case {entry['case_id']}")
 
 
 def _list(d, key, kind, where, default=None):
@@ -172,7 +177,7 @@ def suite_from_dict(d: dict, source: str, base_dir: Path | None = None,
     cal, score = _calibrate_and_score(d, source, models, methods)
     _check_size(source, variants, grid, seeds, models, methods,
                 MAX_CASES if max_cases is None else max_cases)
-    base_dict = merge(base_sc.to_dict(), overrides)
+    base_dict = _canonical(merge(base_sc.non_default(), overrides), source)
     variants, vbases = _variant_bases(variants, overrides, source, base_dir)
     cases = _expand(base_dict, vbases, variants, grid, seeds, models, methods, cal, score,
                     source)
@@ -201,7 +206,7 @@ def _seeds(d: dict, source: str) -> list[int]:
     return seeds
 
 
-def _canonical(spec: str) -> str:
+def _canonical_spec(spec: str) -> str:
     """A model spec in canonical form: the paper arm's, else one of an arm file's (its terms
     are checked against each case's arm when the suite expands)."""
     from armcal.calib.terms.model import canonical_spec
@@ -219,7 +224,7 @@ def _canonical(spec: str) -> str:
 def _models(d: dict, source: str) -> list[str]:
     """Model specs BASE[:TERM,...], recorded in canonical form."""
     try:
-        names = [_canonical(n) for n in _list(d, "models", str, source, ["rpy"])]
+        names = [_canonical_spec(n) for n in _list(d, "models", str, source, ["rpy"])]
     except ArmcalError as e:
         raise ArmcalError(f"{source}: models: {e}") from None
     if len(set(names)) != len(names):
@@ -252,6 +257,15 @@ def _base_scenario(d: dict, source: str, base_dir: Path | None, key: str = "base
         raise ArmcalError(f"{source}: {key}: {e}") from None
 
 
+def _canonical(scenario: dict, source: str) -> dict:
+    """A scenario dictionary as ``suite.json`` stores it: validated, its non-default fields
+    only, so that a default spelled out (or a key the schema gains later, at its default)
+    changes neither the manifest nor the suite hash."""
+    from armcal.scenarios.schema import scenario_from_dict
+
+    return scenario_from_dict(scenario, source).non_default()
+
+
 def _variant_bases(variants: dict, overrides: dict, source: str, base_dir: Path | None):
     """(variants without their ``base`` keys, {variant: its own base scenario with the
     suite's [overrides] applied}) -- a variant may start from a scenario of its own, e.g. a
@@ -262,13 +276,13 @@ def _variant_bases(variants: dict, overrides: dict, source: str, base_dir: Path 
     for name, vover in variants.items():
         if "base" in vover:
             sc = _base_scenario(vover, source, base_dir, f"variants.{name}.base")
-            bases[name] = merge(sc.to_dict(), overrides)
+            bases[name] = _canonical(merge(sc.non_default(), overrides), source)
             vover = {k: v for k, v in vover.items() if k != "base"}
         plain[name] = vover
     return plain, bases
 
 
-def _model_applies(spec: str, scenario: dict, where: str) -> bool:
+def _model_applies(spec: str, scenario: Scenario, where: str) -> bool:
     """Whether the model ``spec`` exists for the scenario's arm (an arm file's models have the
     terms elastic / compliance (with masses) / encoderK; the paper arm's rpy+ and its
     compliance and encoder terms); a general spec on the paper arm does not apply."""
@@ -440,8 +454,8 @@ def _expand(base_dict, vbases, variants, grid, seeds, models, methods, cal, scor
             axes = dict(zip(keys, combo, strict=True))
             where = f"{source} (variant {vname!r}, {axes})" if (vname or axes) else source
             sc = scenario_from_dict(merge(vbase, axes), where)
-            sc_dict, sc_hash = sc.to_dict(), sc.content_hash()
-            mine = [m for m in models if _model_applies(m, sc_dict, where)]
+            sc_hash = sc.content_hash()
+            mine = [m for m in models if _model_applies(m, sc, where)]
             for seed in seeds:
                 dkey = _digest({"scenario": sc_hash, "seed": seed})[:16]
                 for model, method in itertools.product(mine, methods):
@@ -451,8 +465,8 @@ def _expand(base_dict, vbases, variants, grid, seeds, models, methods, cal, scor
                     if cid in seen:
                         raise ArmcalError(f"{source}: duplicate case {ident}")
                     seen.add(cid)
-                    cases.append(Case(cid, dkey, sc_dict, seed, model, method, vname, axes,
-                                      cal, score))
+                    cases.append(Case(cid, dkey, sc, seed, model, method, vname, axes, cal,
+                                      score))
     return cases
 
 

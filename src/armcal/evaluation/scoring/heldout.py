@@ -18,10 +18,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from armcal.calib.analysis.floor import reading_sigma
+from armcal.calib.analysis.floor import WORKSPACE_MARGIN, reading_sigma, workspace_joints
 from armcal.calib.io.joints import write_joints_csv
 from armcal.calib.units import ARCSEC
 from armcal.models.meshes import rotation_z_to
+from armcal.scenarios.schema import Scenario
 
 
 def stream(seed: int, key: int) -> np.random.Generator:
@@ -42,17 +43,32 @@ def probing_normals(shank: np.ndarray, cap: float, rng: np.random.Generator) -> 
 def heldout_set(world, n: int):
     """The held-out set of ``world`` (a :class:`armcal.sim.World`): (readings (n, 4) SI,
     true probe centres (n, 3) [m], forces on the probe (n, 3) [N], base frame). A chain
-    world's (an arm file): :func:`armcal.evaluation.scoring.arms.heldout_set_chain`."""
+    world's (an arm file): :func:`heldout_set_chain`."""
     from armcal.sim import ChainWorld, TrueArm
 
     if isinstance(world, ChainWorld):
-        from armcal.evaluation.scoring.arms import heldout_set_chain
-
         return heldout_set_chain(world, n)
 
     arm = TrueArm(world)
     q_true = arm.random_joints(n, stream(world.seed, 77))
     u = world.nominal_arm().points(q_true)[4]  # stylus direction, joint 3 -> tip
+    cap = np.radians(world.scenario.probe.max_shank_angle_deg)
+    forces = world.force * probing_normals(-u, cap, stream(world.seed, 79))
+    readings = world.encoders.read(q_true, stream(world.seed, 80))
+    return readings, arm.tip(q_true, forces), forces
+
+
+def heldout_set_chain(world, n: int):
+    """The held-out set of a chain world (:mod:`armcal.evaluation.scoring.heldout`): joints
+    from the one workspace sampler (stream (seed, 77)), the probing normal on the cap around
+    the stylus's outward direction (stream (seed, 79)), the true probe centre of the loaded
+    arm, readings (stream (seed, 80)). Returns (readings (n, j), tips (n, 3), forces (n, 3))."""
+    from armcal.sim.chain.truearm import ChainTrueArm
+
+    arm = ChainTrueArm(world)
+    q_true = workspace_joints(world.arm.ranges, n, stream(world.seed, 77), WORKSPACE_MARGIN)
+    nominal = world.nominal_arm()
+    u = np.array([nominal.tips(q)[1] for q in q_true])
     cap = np.radians(world.scenario.probe.max_shank_angle_deg)
     forces = world.force * probing_normals(-u, cap, stream(world.seed, 79))
     readings = world.encoders.read(q_true, stream(world.seed, 80))
@@ -67,7 +83,7 @@ def write_heldout(path: str, world, n: int) -> None:
     write_joints_csv(path, readings, tips, forces, None if arm is None else arm.arm)
 
 
-def reading_sigma_of(scenario: dict) -> np.ndarray:
+def reading_sigma_of(scenario: Scenario) -> np.ndarray:
     """Random error (4,) of one reading of the scenario's encoders (d0 [m], theta [rad]):
     read noise and quantisation (:func:`armcal.calib.analysis.floor.reading_sigma`); on an
     arm file (n,), one per joint (:func:`armcal.evaluation.scoring.arms.reading_sigma_arm`)."""
@@ -76,9 +92,7 @@ def reading_sigma_of(scenario: dict) -> np.ndarray:
     arm = case_arm(scenario)
     if arm is not None:
         return reading_sigma_arm(scenario, arm)
-    enc = scenario.get("encoder", {})
-    cpr = enc.get("counts_per_rev", 0)
-    return reading_sigma(enc.get("read_noise_arcsec", 0.0) * ARCSEC,
-                         2 * np.pi / cpr if cpr else 0.0,
-                         enc.get("column_noise_um", 0.0) * 1e-6,
-                         enc.get("column_resolution_um", 0.0) * 1e-6)
+    enc = scenario.encoder
+    cpr = enc.counts_per_rev
+    return reading_sigma(enc.read_noise_arcsec * ARCSEC, 2 * np.pi / cpr if cpr else 0.0,
+                         enc.column_noise_um * 1e-6, enc.column_resolution_um * 1e-6)
