@@ -72,3 +72,25 @@ def read_mukca_unit(unit_dir, n_joints: int, socket_distance: float = 0.05):
                          "length_mm": socket_distance * 1e3} for pos in positions]}
     data = ProbeData(np.array(labels, dtype=object), np.vstack(joints), str(unit_dir))
     return data, arts, positions
+
+
+def write_mukca_unit(unit_dir, data: ProbeData, sockets: dict) -> list[str]:
+    """Write touches as a MUKCa unit folder (the layout :func:`read_mukca_unit` reads):
+    ``sockets`` maps a position name to its two labels (socket 0, socket 1); each label's
+    rows of ``data`` (joint angles [rad], chain order) go to ``<position>/hole_<k>.csv``,
+    headerless, 17 significant digits. ``unit_dir`` must not exist yet (nothing is
+    overwritten). Returns the files written."""
+    from .atomic import atomic_write_text
+
+    root = Path(unit_dir)
+    if root.exists():
+        raise ArmcalError(f"{unit_dir}: exists; the MUKCa unit folder is written afresh")
+    written = []
+    for pos, labels in sockets.items():
+        (root / pos).mkdir(parents=True)
+        for s, label in zip(SOCKETS, labels, strict=True):
+            q = data.joints[data.labels == label]
+            text = "".join(",".join(f"{v:.17g}" for v in row) + "\n" for row in q)
+            atomic_write_text(root / pos / f"{s}.csv", text)
+            written.append(str(root / pos / f"{s}.csv"))
+    return written

@@ -131,6 +131,8 @@ def _sim_parsers(sub) -> None:
     p.add_argument("--truth")
     p.add_argument("--artifacts", metavar="ARTIFACTS.json",
                    help="the artifacts JSON to calibrate the probe CSV with")
+    p.add_argument("--mukca", metavar="UNIT_DIR",
+                   help="a ball-in-socket campaign as a MUKCa unit folder (armcal import mukca)")
 
 
 def _evaluation_parsers(sub) -> None:

@@ -45,8 +45,21 @@ def simulate(
     }
 
 
+def _socket_pairs(ds, path: str) -> dict:
+    """{position: (its socket a's label, socket b's)} of a dataset's socket-pair artifacts."""
+    pairs = {}
+    for a in ds.scenario_config().artifacts:
+        if a.type == "socket_pair":
+            pairs[a.name] = (f"{a.name}.a", f"{a.name}.b")
+    if not pairs or ds.arm is None or any(c.endswith("_mm") for c in ds.columns):
+        raise ArmcalError(f"{path}: --mukca needs a dataset of a revolute arm file probing "
+                          "socket_pair artifacts (a ball-in-socket campaign, e.g. scenario "
+                          "panda)")
+    return pairs
+
+
 def export(mcap_path: str, csv_path: str | None = None, truth_path: str | None = None,
-           artifacts_path: str | None = None) -> None:
+           artifacts_path: str | None = None, mukca_dir: str | None = None) -> None:
     """Export a dataset's probes to the probe CSV (the arm's joint columns, plus the true
     joints ``true_<column>`` and tip [mm]), its truth and the artifacts JSON to calibrate
     it with."""
@@ -67,6 +80,11 @@ def export(mcap_path: str, csv_path: str | None = None, truth_path: str | None =
         atomic_write_text(truth_path, dumps(ds.truth))
     if artifacts_path:
         atomic_write_text(artifacts_path, dumps(ds.truth["artifacts_input"]))
+    if mukca_dir:
+        from armcal.calib.io.mukca import write_mukca_unit
+
+        write_mukca_unit(mukca_dir, ProbeData(ds.labels, ds.measured, mcap_path),
+                         _socket_pairs(ds, mcap_path))
 
 
 def _scenario_path(name: str) -> str:
@@ -88,9 +106,9 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_export(args) -> int:
-    if not args.csv and not args.truth and not args.artifacts:
-        raise ArmcalError("export: give --csv, --truth and/or --artifacts")
+    if not (args.csv or args.truth or args.artifacts or args.mukca):
+        raise ArmcalError("export: give --csv, --truth, --artifacts and/or --mukca")
     check_outputs({"DATASET": args.dataset}, {"--csv": args.csv, "--truth": args.truth,
                                               "--artifacts": args.artifacts})
-    export(args.dataset, args.csv, args.truth, args.artifacts)
+    export(args.dataset, args.csv, args.truth, args.artifacts, args.mukca)
     return 0
