@@ -321,17 +321,18 @@ def _add_spring(body, name: str, kind: str, axis, k: float) -> None:
 ENCODER_JOINTS = ("d0", "theta1", "theta2", "theta3")
 
 
-def length_links(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+def length_links(model: mujoco.MjModel, joints: tuple[str, ...] = ENCODER_JOINTS,
+                 first: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """(per body (nbody,), per site (nsite,)) the link whose length carries its offset from
     its parent body: the link of the parent (the encoder joint that moves it; link 0 for
     bodies fixed to the world or the mount), so the next link's origin and a link's
-    compliance stations and probe scale with the link they sit on. Entry -1: the world."""
+    compliance stations and probe scale with the link they sit on. Entry -1: the world.
+    ``joints``: the encoder joints in chain order, joint j moving link ``j + first`` (the
+    1P3R arm: 0, its column is link 0; an arm file: 1, link 0 is its base)."""
     owner = np.zeros(model.nbody, dtype=int)
-    for j, name in enumerate(ENCODER_JOINTS):
-        owner[model.jnt_bodyid[model.joint(name).id]] = j
+    moved = {int(model.jnt_bodyid[model.joint(n).id]): j + first for j, n in enumerate(joints)}
     for b in range(1, model.nbody):  # parents come before children in MuJoCo's order
-        if not any(model.jnt_bodyid[model.joint(n).id] == b for n in ENCODER_JOINTS):
-            owner[b] = owner[model.body_parentid[b]]
+        owner[b] = moved.get(b, owner[model.body_parentid[b]])
     bodies = np.array([owner[model.body_parentid[b]] if b else -1 for b in range(model.nbody)])
     sites = np.array([owner[model.site_bodyid[s]] for s in range(model.nsite)])
     return bodies, sites

@@ -35,14 +35,17 @@ class Equilibrium:
 
 
 class ArmSolver:
-    """One MjModel/MjData pair with the arm's index bookkeeping."""
+    """One MjModel/MjData pair with the arm's index bookkeeping. ``joints``: the names of the
+    encoder joints in chain order (default the 1P3R arm's); every other joint is a
+    compliance dof."""
 
-    def __init__(self, model: mujoco.MjModel):
+    def __init__(self, model: mujoco.MjModel, joints: tuple[str, ...] = JOINTS):
         self.m = model
         self.d = mujoco.MjData(model)
-        self.q_idx = np.array([model.joint(n).qposadr[0] for n in JOINTS])
-        self.v_idx = np.array([model.joint(n).dofadr[0] for n in JOINTS])
-        comp = [j for j in range(model.njnt) if model.joint(j).name not in JOINTS]
+        self.joints = tuple(joints)
+        self.q_idx = np.array([model.joint(n).qposadr[0] for n in joints])
+        self.v_idx = np.array([model.joint(n).dofadr[0] for n in joints])
+        comp = [j for j in range(model.njnt) if model.joint(j).name not in joints]
         self.c_q = np.array([model.jnt_qposadr[j] for j in comp], dtype=int)
         self.c_v = np.array([model.jnt_dofadr[j] for j in comp], dtype=int)
         self.k = np.array([model.jnt_stiffness[j] for j in comp], dtype=float)
@@ -50,9 +53,10 @@ class ArmSolver:
         self._jac = np.zeros((3, model.nv))
         self._bias = np.zeros(model.nv)
         self.has_gravity = bool(np.any(model.opt.gravity != 0))
-        self.lo, self.hi = model.jnt_range[[model.joint(n).id for n in JOINTS]].T.copy()
+        self.lo, self.hi = model.jnt_range[[model.joint(n).id for n in joints]].T.copy()
         self._body_pos, self._site_pos = model.body_pos.copy(), model.site_pos.copy()
         self._links = None
+        self.first_link = 0  # the link joint 0 moves (models.builder.length_links)
 
     def set_length_scales(self, scales) -> None:
         """Scale every body and site offset by the length factor of the link it sits on
@@ -62,7 +66,7 @@ class ArmSolver:
 
         s = np.asarray(scales, dtype=float)
         if self._links is None:
-            self._links = length_links(self.m)
+            self._links = length_links(self.m, self.joints, self.first_link)
         bodies, sites = self._links
         fb = np.where(bodies >= 0, s[np.maximum(bodies, 0)], 1.0)
         self.m.body_pos[:] = self._body_pos * fb[:, None]
@@ -78,7 +82,7 @@ class ArmSolver:
         held: theta1..3 from the probe Jacobian at the pose, 0 for d0."""
         self._pose(np.asarray(joints, float), qc)
         mujoco.mj_jacSite(self.m, self.d, self._jac, None, self.site)
-        out = np.zeros(len(JOINTS))
+        out = np.zeros(len(self.joints))
         out[1:] = np.linalg.solve(self._jac[:, self.v_idx[1:]], -np.asarray(normal, float))
         return out
 

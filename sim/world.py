@@ -113,7 +113,7 @@ def per_joint(values, n: int, where: str) -> np.ndarray:
     return v
 
 
-def _spectrum(scenario: Scenario, arm: ArmData):
+def spectrum_of(scenario: Scenario, arm: ArmData):
     """(SpectrumConfig, per-angle-encoder RMS [arcsec]) or None when off."""
     sp = scenario.encoder_spectrum
     n = arm.joint_kinds.count("revolute")
@@ -126,7 +126,7 @@ def _spectrum(scenario: Scenario, arm: ArmData):
     return sp, rms
 
 
-def _play(scenario: Scenario, arm: ArmData) -> JointPlay | None:
+def play_of(scenario: Scenario, arm: ArmData) -> JointPlay | None:
     """Joint play per joint (SI) or None when every width is zero."""
     b, kinds, where = scenario.backlash, arm.joint_kinds, f"{scenario.source}: backlash"
     rev = per_joint(b.revolute_arcsec, kinds.count("revolute"), f"{where}.revolute_arcsec")
@@ -174,7 +174,7 @@ def build_world(scenario: Scenario, seed: int | None = None) -> World:
     seed = scenario.seed if seed is None else int(seed)
     arm = load_arm(scenario.arm)
     geometry = draw_geometry(arm.nominal_rpy, scenario.errors, stream(seed, 0))
-    encoders = draw_encoders(scenario.encoder, stream(seed, 1), _spectrum(scenario, arm),
+    encoders = draw_encoders(scenario.encoder, stream(seed, 1), spectrum_of(scenario, arm),
                              stream(seed, 5))
     p = scenario.probe
     probe = ProbeSpec(
@@ -201,6 +201,6 @@ def build_world(scenario: Scenario, seed: int | None = None) -> World:
               else None)
     return World(
         scenario, seed, arm, geometry, encoders, lay, probe, compliance, c.gravity_m_s2,
-        p.force_n, _play(scenario, arm), _thermal(scenario, arm), form,
+        p.force_n, play_of(scenario, arm), _thermal(scenario, arm), form,
         _mount(scenario, arm), stylus,
     )

@@ -89,8 +89,8 @@ MUTATIONS: tuple[Mutation, ...] = (
         "the last graduation harmonic a scenario lists is silently not simulated"),
     Mutation(
         "heldout-truth-without-force", "evaluation/scoring/heldout.py",
-        "    return readings, arm.tip(q_true, forces), forces",
-        "    return readings, arm.tip(q_true), forces",
+        "    return readings, arm.tip(q_true, forces), forces\n\n\ndef played_readings",
+        "    return readings, arm.tip(q_true), forces\n\n\ndef played_readings",
         ("tests/test_heldout.py",),
         "the held-out truth ignores the probe force (1.9 um RMS on complete)"),
     Mutation(
