@@ -70,6 +70,10 @@ def test_parameter_term_is_the_unweighted_fits_scatter(sandwich_case):
     mc = np.sqrt(np.mean(np.square(held))) * 1e6
     assert mc / np.mean(predicted) == pytest.approx(1.0, abs=0.08)
     assert abs(mc / np.mean(uniform) - 1) > 0.15  # the naive formula is caught
+    # the predicted distribution of one calibration's held-out RMS: 5 % and 95 % points
+    above = np.mean(np.array(held) * 1e6 > fl.p95_um)
+    below = np.mean(np.array(held) * 1e6 < fl.p05_um)
+    assert 0.01 <= above <= 0.11 and 0.01 <= below <= 0.11, (above, below)
 
 
 def test_weighted_fit_reduces_to_the_inverse(sandwich_case):
@@ -186,3 +190,55 @@ def test_residual_noise_of_spheres_lengths_and_points():
     pts = d[:, k + 1:].reshape(len(d), 6, 3)
     emp = np.einsum("dpi,dpj->pij", pts, pts) / len(d)
     assert np.allclose(emp, blocks, rtol=0.15, atol=0.05 * np.abs(blocks).max())
+
+
+def test_weighted_chi_square_points():
+    """The floor's distribution (calib/analysis/chisquare.py): exact chi-square and
+    noncentral chi-square points, and sampled mixtures of unequal weights."""
+    from scipy import stats
+
+    from armcal.calib.analysis.chisquare import weighted_chi2_quantile, weighted_chi2_sf
+
+    # the saddlepoint's upper tail is within 0.5 %; its lower tail within 20 % at one
+    # degree of freedom (10 % in the RMS), 3 % at two, 1 % from three
+    for k, low in ((1, 0.25), (2, 0.05), (3, 0.01), (10, 0.01)):
+        for q, rel in ((0.05, low), (0.95, 0.01)):
+            exact = stats.chi2.ppf(q, k)
+            assert weighted_chi2_quantile([2.0] * k, q) == pytest.approx(2 * exact, rel=rel)
+    assert weighted_chi2_quantile([1.5], 0.95, [2.0]) == pytest.approx(
+        1.5 * stats.ncx2.ppf(0.95, 1, 2.0), rel=0.01)
+    rng = np.random.default_rng(2)
+    for w, b in ((np.array([5.0, 1.0, 0.3, 0.1]), np.zeros(4)),
+                 (rng.exponential(size=40) ** 3, rng.normal(size=40)),
+                 (np.concatenate([[3.0], np.full(300, 1e-3)]), np.zeros(301))):
+        z = ((rng.standard_normal((100000, len(w))) + b) ** 2) @ w
+        for q, rel in ((0.05, 0.1), (0.95, 0.02)):
+            assert weighted_chi2_quantile(w, q, b**2) == pytest.approx(np.quantile(z, q),
+                                                                       rel=rel)
+        x = np.quantile(z, 0.9)
+        assert weighted_chi2_sf(w, x, b**2) == pytest.approx(0.1, abs=0.01)
+
+
+@pytest.mark.parametrize("name", ["rpy", "rpy+", "mdh", "dh", "poe"])
+def test_truncated_directions_do_not_reach_the_aligned_workspace(name, sandwich_case):
+    """Every estimator holds the directions below the rank rule (E = -I there): on sphere
+    data they move the aligned workspace points by < 2e-4 um per mrad or mm, so the floor of
+    a geometric model needs no bias term for them (docs/calibration.md, "The floor")."""
+    from armcal.calib.analysis.floor import _rigid_basis
+    from armcal.calib.linalg.subspace import scaled_svd
+
+    _, _, _, s, arts, q_h = sandwich_case
+    model = get_model(name)
+    x0 = nominal_parameters(name)
+    p = Problem(model, s.data, arts, x0)
+    u = p.initial()
+    _, J = p.jacobian(u)
+    _, _, Vt, keep = scaled_svd(p, J)
+    N = Vt[~keep].T[: p.n_free]  # held directions of the parameters, column units
+    assert N.shape[1] > 0
+    tips, Jp = model.jacobian_params(x0, q_h)
+    A = Jp[..., p.free] * p.column_scales[: p.n_free]
+    Q = _rigid_basis(tips)
+    A = (A - np.einsum("nia,ak->nik", Q, np.einsum("nia,nik->ak", Q, A))).reshape(-1, p.n_free)
+    per_unit = np.sqrt(np.sum((A @ N) ** 2, axis=0) / len(q_h)) * 1e6
+    assert per_unit.max() < 2e-4, per_unit

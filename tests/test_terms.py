@@ -50,13 +50,44 @@ def test_plain_spec_is_the_geometric_model():
         assert get_model(name) is MODELS[name]
 
 
-@pytest.mark.parametrize("spec", ["rpy+:bogus", "rpy:", "rpy:encoder9", "rpy:encoder,encoder4",
+@pytest.mark.parametrize("spec", ["rpy+:bogus", "rpy:", "rpy:encoder65", "rpy:encoder0",
+                                  "rpy:encoder04", "rpy:encoder,encoder4",
                                   "rpy:compliance,compliance", "xyz:compliance"])
 def test_bad_specs_name_the_valid_terms(spec):
     with pytest.raises(ArmcalError) as e:
         get_model(spec)
     assert "\n" not in str(e.value)
     assert ("compliance" in str(e.value) and "encoder" in str(e.value)) or "rpy+" in str(e.value)
+
+
+def test_every_schema_harmonic_has_a_spec():
+    """The schema's highest graduation harmonic is the highest encoderK (one limit)."""
+    from dataclasses import fields
+
+    from armcal.calib.terms.model import MAX_HARMONIC
+    from armcal.scenarios.schema import EncoderConfig
+
+    f = next(f for f in fields(EncoderConfig) if f.name == "graduation_harmonics")
+    assert f.metadata["hi"] == MAX_HARMONIC
+    m = get_model(f"rpy:encoder{MAX_HARMONIC}")
+    assert m.harmonics == MAX_HARMONIC and f"encoder.theta3.b{MAX_HARMONIC}" in m.names
+
+
+def test_harmonics_the_readings_carry():
+    """2K + 1 distinct readings per revolute joint carry K harmonics, 2K do not: the
+    harmonic columns of one joint (with the constant) have full rank exactly from 2K + 1."""
+    from armcal.calib.terms.model import encoder_basis, harmonics_supported
+
+    rng = np.random.default_rng(3)
+    for n in (5, 6, 9, 40):
+        q = rng.uniform(-2.5, 2.5, (n, 4))
+        K = harmonics_supported(q)
+        assert K == (n - 1) // 2
+        for k, full in ((K, True), (K + 1, False)):
+            B = np.column_stack([np.ones(n), encoder_basis(q, k)[0][:, : 2 * k]])
+            assert bool(np.linalg.matrix_rank(B) == B.shape[1]) is full
+    q = np.repeat(rng.uniform(-2.5, 2.5, (3, 4)), 10, axis=0)  # 30 touches, 3 angles
+    assert harmonics_supported(q) == 1
 
 
 def test_parameter_names():

@@ -240,3 +240,128 @@ def test_suite_scores_terms_against_the_truth(tmp_path):
         f"{w}x{f}" for w in ("link1", "link2", "link3", "all") for f in ("0.8", "1.2")}
     assert terms["floor_lsq_um"] >= 0.99 * terms["floor_um"]
     assert "compliance.link1.torsion" in terms["compliance_estimates"]
+
+
+def test_harmonics_beyond_what_the_data_carry_are_refused(harmonic_set):
+    """A Problem whose touches have fewer than 2K + 1 distinct readings of a joint refuses
+    encoderK in one line; the same touches take the largest K they carry."""
+    _, _, s = harmonic_set
+    arts = ArtifactSet.uniform_spheres(s.data.label_names(), RADIUS * 1e3)
+    nom = nominal_parameters("rpy")
+    from armcal.calib.io.data import ProbeData
+    from armcal.calib.terms.model import harmonics_supported
+
+    q = s.data.joints.copy()
+    q[:, 2] = np.round(q[:, 2], 1)  # theta2 on a 0.1 rad grid: few distinct readings
+    data = ProbeData(s.data.labels, q, "coarse.csv")
+    most = harmonics_supported(q)
+    assert 1 <= most < 40
+    m = get_model(f"rpy:encoder{most + 1}")
+    with pytest.raises(ArmcalError) as e:
+        Problem(m, data, arts, m.nominal(nom))
+    assert "\n" not in str(e.value) and "coarse.csv" in str(e.value)
+    assert f"encoder{most}" in str(e.value)
+    m = get_model(f"rpy:encoder{most}")
+    Problem(m, data, arts, m.nominal(nom))
+
+
+def test_truth_carries_every_schema_harmonic():
+    """Graduation harmonics above 8 (up to the schema's 64) are simulated and expressed
+    exactly in the truth's encoderK model."""
+    from armcal.scenarios.schema import load_scenario, scenario_from_dict
+    from armcal.sim import build_world
+    from armcal.sim.truth import truth_dict
+
+    d = load_scenario("complete").to_dict()
+    d["encoder"]["graduation_harmonics"] = [2, 9, 64]
+    t = truth_dict(build_world(scenario_from_dict(d, "hi-harmonics"), 3))["true_terms"]
+    assert t["model"] == "rpy+:compliance,encoder64"
+    assert t["residual"]["encoder_max_arcsec"] < 5e-3  # first order: ~ k A^2
+    coef = t["terms"]["encoder"]["theta2"]
+    assert coef["a9_arcsec"] != 0.0 and coef["b64_arcsec"] != 0.0 and coef["a5_arcsec"] == 0.0
+
+
+def test_tau_upper_is_where_the_likelihood_ratio_reaches_the_threshold():
+    """tau_upper of every group: the profile likelihood (sigma profiled, the other groups
+    at their estimates) is LR_THRESHOLD / 2 above its minimum there, unless at the range."""
+    from armcal.calib.terms import priors as P
+
+    m, _, s = _harmonic_arm(0.2)
+    arts = ArtifactSet.uniform_spheres(s.data.label_names(), RADIUS * 1e3)
+    prob = Problem(m, s.data, arts, m.nominal(nominal_parameters("rpy")))
+    res = calibrate(prob, "lm")
+    pri = prob.priors
+    geo = prob.geometric()
+    u0 = prob.lift(geo, calibrate(geo, "lm").u)
+    prob.set_priors(None)
+    nll, gnames, units, s2_0 = P._linearised(prob, u0)
+    prob.set_priors(pri)
+    bounds = [(s2_0 - 30.0, s2_0 + 5.0)] + [tuple(np.log(P.TAU_RANGE))] * len(gnames)
+    held = [k for k, g in enumerate(gnames) if pri.tau[g] == 0.0]
+    best = np.array([np.log(pri.sigma**2)] + [np.log(max(pri.tau[g], 1e-30) / units[g][0])
+                                               for g in gnames])
+    for k, g in enumerate(gnames):
+        others = [h for h in held if h != k]
+        up = np.log(pri.tau_upper[g] / units[g][0])
+        if up >= bounds[1][1] - 1e-9:
+            continue
+        p = best.copy()
+        p[1 + k] = up
+        at_up = P._profile_sigma(nll, p, others, bounds)
+        grid = [P._profile_sigma(nll, np.r_[best[0], np.where(np.arange(len(gnames)) == k,
+                                                              t, best[1:])], others, bounds)
+                for t in np.linspace(bounds[1][0], up, 200)]
+        low = min(min(grid), P._profile_sigma(nll, best, others + [k], bounds))
+        assert 2 * (at_up - low) == pytest.approx(P.LR_THRESHOLD, abs=0.05), g
+    assert res.extra["term_priors"]["groups"]["encoder.harmonic1"]["tau_upper_arcsec"] > \
+        res.extra["term_priors"]["groups"]["encoder.harmonic1"]["tau_arcsec"]
+
+
+def test_bias_response_is_the_refit_of_perturbed_readings():
+    """E = M_d J - I of the estimator as used (calib/analysis/estimator.py): a change of the
+    truth's harmonic a_k of joint i by delta moves the readings by delta cos(k theta) and the
+    refit (priors held) by (E + I) e delta -- for a free and for a held group, compared where
+    it matters, at aligned workspace points."""
+    from armcal.calib.analysis.estimator import estimator_map
+    from armcal.calib.io.data import ProbeData
+    from armcal.calib.solvers import lm
+    from armcal.calib.terms import priors as P
+
+    m, _, s = _harmonic_arm(0.2)
+    arts = ArtifactSet.uniform_spheres(s.data.label_names(), RADIUS * 1e3)
+    x0 = m.nominal(nominal_parameters("rpy"))
+    prob = Problem(m, s.data, arts, x0)
+    res = calibrate(prob, "lm")
+    pri = prob.priors
+    held = [g for g, t in pri.tau.items() if t == 0.0]
+    M = estimator_map(prob, res.u)
+    _, J = prob.data_jacobian(res.u, projected=False)
+    sc = prob.column_scales
+    nf = prob.n_free
+    q = np.random.default_rng(5).uniform(joint_ranges()[:, 0], joint_ranges()[:, 1], (200, 4))
+    names = [k.name for k in prob.unknowns[:nf]]
+    assert "encoder.scale" in held and pri.tau["encoder.harmonic1"] > 0
+    cases = [("encoder.theta2.a1", 1, 2), ("encoder.d0.scale", 0, 0)]
+    orig = lm.estimate_priors
+    lm.estimate_priors = lambda p, u: pri
+    try:
+        for name, k, i in cases:
+            j = names.index(name)
+            joints = s.data.joints.copy()
+            if k:  # reading = theta + delta cos(k theta)
+                delta = 0.5 * ARCSEC
+                joints[:, i] += delta * np.cos(k * joints[:, i])
+            else:  # travel = (1 + delta) reading
+                delta = 50e-6
+                joints[:, 0] /= 1.0 + delta
+            pp = Problem(m, ProbeData(s.data.labels, joints, "perturbed"), arts, x0)
+            moved = calibrate(pp, "lm").params - res.params
+            pred = np.zeros(m.n_params)
+            pred[prob.free] = (M[:nf, : prob.n_residuals] @ J[:, j]) * sc[:nf] * delta
+            err = aligned_errors(m.tips(res.params + pred, q), m.tips(res.params + moved, q))
+            size = aligned_errors(m.tips(res.params + pred, q), m.tips(res.params, q))
+            assert _rms_um(err) < 0.05 * _rms_um(size) + 1e-4, (name, _rms_um(err),
+                                                                 _rms_um(size))
+    finally:
+        lm.estimate_priors = orig
+    assert P.LR_THRESHOLD == 2.71

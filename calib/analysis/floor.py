@@ -32,7 +32,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..linalg.subspace import RCOND, scaled_svd
+from .chisquare import weighted_chi2_quantile
+from .estimator import (  # noqa: F401  (param_covariance, residual_noise: public here too)
+    estimator_map,
+    param_covariance,
+    residual_noise,
+    term_bias,
+)
 
 #: fraction of each joint range kept free at both ends by the workspace sampler
 WORKSPACE_MARGIN = 0.05
@@ -71,80 +77,31 @@ def reading_sigma(angle_noise: float = 0.0, angle_step: float = 0.0,
 
 @dataclass(frozen=True)
 class Floor:
-    """A floor and its terms [um]; ``reading_um`` is None when the readings' noise is not
-    known (then ``total_um`` is the parameter term alone); ``at``: where it was evaluated
-    (``workspace``, ``touches``, ``heldout``...), ``n_points`` evaluation points."""
+    """A floor and its terms [um]: ``param_um`` (the readings' noise through the fit),
+    ``bias_um`` (directions the estimator holds or shrinks, at the truth's assumed size;
+    0 for an unregularised fit), ``reading_um`` (None when the readings' noise is not known:
+    then ``total_um`` leaves it out); ``p05_um`` / ``p95_um``: the 5 % and 95 % points of
+    the predicted distribution of one calibration's held-out RMS (None where not computed);
+    ``at``: where it was evaluated (``workspace``, ``touches``, ``heldout``...),
+    ``n_points`` evaluation points."""
 
     param_um: float
     reading_um: float | None
     at: str
     n_points: int
+    bias_um: float = 0.0
+    p05_um: float | None = None
+    p95_um: float | None = None
 
     @property
     def total_um(self) -> float:
-        return float(np.hypot(self.param_um, self.reading_um or 0.0))
+        return float(np.sqrt(self.param_um**2 + self.bias_um**2 + (self.reading_um or 0.0)**2))
 
     def to_json(self) -> dict:
         return {"floor_um": self.total_um, "floor_param_um": self.param_um,
-                "floor_reading_um": self.reading_um, "floor_at": self.at,
-                "floor_points": self.n_points}
-
-
-def residual_noise(problem, u: np.ndarray, joint_sigma: np.ndarray,
-                   length_sigma: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """Noise of the unweighted residuals of ``problem`` at ``u`` from independent reading
-    errors of standard deviation ``joint_sigma`` (4,) per touch and ``length_sigma`` [m] per
-    calibrated length: (variances (m,) [m^2], covariance blocks (Q, 3, 3) [m^2] of the
-    point-touch residuals, one block per touch). The covariance is block diagonal: one block
-    per touch."""
-    params, centres, _, _ = problem.split(u)
-    tips, Jq = problem.model.jacobian_joints(params, problem.data.joints)
-    cq = np.einsum("nij,j,nkj->nik", Jq, np.asarray(joint_sigma, float) ** 2, Jq)
-    d = tips[problem.sphere_rows] - centres[problem.sphere_of_row]
-    n = d / np.linalg.norm(d, axis=1)[:, None]
-    blocks = cq[problem.point_rows]
-    var = np.concatenate([np.einsum("ni,nij,nj->n", n, cq[problem.sphere_rows], n),
-                          np.full(len(problem.length_values), length_sigma**2),
-                          np.einsum("nii->ni", blocks).ravel()])
-    return var, blocks
-
-
-def param_covariance(problem, u: np.ndarray, joint_sigma: np.ndarray | None = None,
-                     touch_sigma: float | None = None, length_sigma: float = 0.0,
-                     rcond: float = RCOND) -> np.ndarray:
-    """Covariance (n_free, n_free) [SI] of the fitted free parameters of ``problem`` (fitted
-    as weighted by ``problem.weights``) on the identifiable subspace (sandwich form).
-
-    Residual noise: from ``joint_sigma`` (4,) (:func:`residual_noise`), else
-    ``touch_sigma`` [m] on every unweighted residual, else unit variance of the weighted
-    residuals (a fit weighted by its noise model). A model with error terms fitted with
-    priors (:mod:`calib.terms.priors`) has one prior row per term parameter: a pseudo-observation
-    whose noise is the priors' ``sigma``, which makes this the MAP estimator's posterior
-    covariance when the data noise is that ``sigma``."""
-    _, J = problem.jacobian(u)
-    U, S, Vt, keep = scaled_svd(problem, J, rcond)
-    M = (Vt[keep].T / S[keep]) @ U[:, keep].T  # (J_w s)^+ in column units, (n, m)
-    if joint_sigma is None:
-        sigma = 1.0 if touch_sigma is None else touch_sigma * problem.weights
-        if touch_sigma is not None and M.shape[1] > problem.n_residuals:  # prior rows
-            extra = np.full(M.shape[1] - problem.n_residuals, problem.priors.sigma)
-            sigma = np.concatenate([sigma, extra])
-        cov_z = (M * sigma) @ (M * sigma).T
-    else:
-        var, blocks = residual_noise(problem, u, joint_sigma, length_sigma)
-        m = problem.n_residuals  # data rows; error terms' prior rows may follow
-        Mw = M[:, :m] * problem.weights  # the sandwich's middle: W S W, S block diagonal
-        k = m - 3 * len(blocks)
-        cov_z = (Mw[:, :k] * var[:k]) @ Mw[:, :k].T
-        if len(blocks):
-            Mp = Mw[:, k:].reshape(len(M), len(blocks), 3)
-            cov_z += np.einsum("api,pij,bpj->ab", Mp, blocks, Mp)
-        if M.shape[1] > m:  # prior rows: pseudo-observations of the prior's sigma (MAP)
-            Mq = M[:, m:] * problem.priors.sigma
-            cov_z += Mq @ Mq.T
-    s = problem.column_scales
-    nf = problem.n_free
-    return (cov_z * np.outer(s, s))[:nf, :nf]
+                "floor_bias_um": self.bias_um, "floor_reading_um": self.reading_um,
+                "floor_p05_um": self.p05_um, "floor_p95_um": self.p95_um,
+                "floor_at": self.at, "floor_points": self.n_points}
 
 
 def rigid_motion_basis(tips: np.ndarray) -> np.ndarray:
@@ -175,14 +132,47 @@ def _mean_square(B: np.ndarray, Q: np.ndarray | None) -> float:
     return max(total, 0.0) / len(B)
 
 
+def _tip_jacobian(model, params, joints, forces):
+    """(tips (N, 3), dP/dp (N, 3, P)) at ``joints``; ``forces`` (N, 3) [N] on the probe for
+    a model with a compliance term (None: gravity only), ignored by the others."""
+    if forces is not None and getattr(model, "compliance", False):
+        return model.jacobian_params(params, joints, forces)
+    return model.jacobian_params(params, joints)
+
+
 def param_term(model, params: np.ndarray, free: np.ndarray, cov: np.ndarray,
-               joints: np.ndarray, aligned: bool = True) -> float:
+               joints: np.ndarray, aligned: bool = True, forces=None) -> float:
     """RMS 3D tip error [m] at ``joints`` (N, 4) from parameter covariance ``cov``
-    (n_free, n_free) of the ``free`` parameters (after alignment when ``aligned``)."""
-    tips, Jp = model.jacobian_params(params, joints)
+    (n_free, n_free) of the ``free`` parameters (after alignment when ``aligned``);
+    ``forces``: see :func:`_tip_jacobian`."""
+    tips, Jp = _tip_jacobian(model, params, joints, forces)
     w, E = np.linalg.eigh(cov)
     A = Jp[..., free] @ (E * np.sqrt(np.maximum(w, 0.0)))  # (N, 3, n_free)
     return float(np.sqrt(_mean_square(A, _rigid_basis(tips) if aligned else None)))
+
+
+def param_weights(model, params: np.ndarray, free: np.ndarray, cov: np.ndarray,
+                  joints: np.ndarray, aligned: bool = True, forces=None,
+                  mean: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The held-out mean square [m^2] caused by a parameter error ~ N(``mean``, ``cov``)
+    (n_free,) [SI] as ``sum_k w_k (z_k + b_k)^2``, z_k independent standard normal:
+    (weights w (r,), noncentralities b^2 (r,)) -- the eigenvalues of the aligned per-point
+    tip-error covariance in the whitened parameter error, and the mean's share of each."""
+    tips, Jp = _tip_jacobian(model, params, joints, forces)
+    A = Jp[..., free]  # (N, 3, n_free)
+    if aligned:
+        Q = _rigid_basis(tips)
+        A = A - np.einsum("nia,ak->nik", Q, np.einsum("nia,nik->ak", Q, A))
+    A = A.reshape(-1, A.shape[-1])
+    H = A.T @ A / len(tips)
+    wc, Ec = np.linalg.eigh(cov)
+    keep = wc > 1e-12 * max(wc.max(), 1e-300)
+    L = Ec[:, keep] * np.sqrt(wc[keep])
+    w, U = np.linalg.eigh(L.T @ H @ L)
+    if mean is None:
+        return np.maximum(w, 0.0), np.zeros_like(w)
+    b = U.T @ ((Ec[:, keep].T @ mean) / np.sqrt(wc[keep]))
+    return np.maximum(w, 0.0), b**2
 
 
 def reading_term(model, params: np.ndarray, joints: np.ndarray, joint_sigma: np.ndarray,
@@ -201,26 +191,56 @@ def reading_term(model, params: np.ndarray, joints: np.ndarray, joint_sigma: np.
     return float(np.sqrt(max(total, 0.0) / n))
 
 
+def reading_weights(model, params: np.ndarray, joints: np.ndarray, joint_sigma: np.ndarray,
+                    total: float) -> np.ndarray:
+    """Weights (3N,) [m^2] of the reading term's chi-square parts: each point's 3x3
+    covariance's eigenvalues / N, scaled to sum to ``total`` [m^2] (the aligned term; the
+    alignment's coupling of the points is below 1 % of it and left out of the shape)."""
+    _, Jq = model.jacobian_joints(params, joints)
+    B = Jq * np.asarray(joint_sigma, float)
+    w = np.linalg.eigvalsh(np.einsum("nik,njk->nij", B, B)).ravel() / len(B)
+    return w * (total / w.sum()) if w.sum() > 0 else w
+
+
 def floor(problem, u: np.ndarray, joints: np.ndarray, at: str, *,
           joint_sigma: np.ndarray | None = None, touch_sigma: float | None = None,
           reading: np.ndarray | None = None, length_sigma: float = 0.0,
-          aligned: bool = True, cov: np.ndarray | None = None) -> Floor:
-    """The floor of ``problem`` fitted at ``u``, evaluated at ``joints`` (N, 4).
+          aligned: bool = True, cov: np.ndarray | None = None, forces=None,
+          term_cap: dict | None = None) -> Floor:
+    """The floor of ``problem`` fitted at ``u``, evaluated at ``joints`` (N, 4): the
+    expected held-out RMS of the estimator as used (docs/calibration.md, "The floor").
 
     joint_sigma (4,): random error of one calibration reading (gives the residual noise);
     touch_sigma [m]: a uniform per-residual noise instead; reading (4,): random error of one
     evaluation reading (default ``joint_sigma``; zeros for exact readings; None with
     ``touch_sigma`` alone: reading term unknown); cov: the :func:`param_covariance` of
-    these inputs when already computed."""
+    these inputs when already computed; forces (N, 3) [N]: the probe forces a compliance
+    model predicts the evaluation points with; term_cap {group: SI}: the largest size a term
+    group of the truth is given in the bias (a documented prior range; default none beyond
+    what the data leave open). The bias of term priors needs ``joint_sigma``."""
     joints = np.asarray(joints, dtype=float)
+    M = estimator_map(problem, u) if cov is None or problem.priors is not None else None
     if cov is None:
-        cov = param_covariance(problem, u, joint_sigma, touch_sigma, length_sigma)
+        cov = param_covariance(problem, u, joint_sigma, touch_sigma, length_sigma, M=M)
+    bias = (None if joint_sigma is None else
+            term_bias(problem, u, joint_sigma, M, term_cap, length_sigma))
     params = problem.split(u)[0]
-    p = param_term(problem.model, params, problem.free, cov, joints, aligned)
+    model, free = problem.model, problem.free
+    p = param_term(model, params, free, cov, joints, aligned, forces)
+    b, total, mean = 0.0, cov, None
+    if bias is not None:
+        mean, total = bias[0], cov + bias[1]
+        b = param_term(model, params, free, bias[1] + np.outer(mean, mean), joints, aligned,
+                       forces)
     reading = joint_sigma if reading is None else reading
-    r = None if reading is None else reading_term(problem.model, params, joints, reading,
-                                                  aligned)
-    return Floor(p * 1e6, None if r is None else r * 1e6, at, len(joints))
+    r = None if reading is None else reading_term(model, params, joints, reading, aligned)
+    weights, nc = param_weights(model, params, free, total, joints, aligned, forces, mean)
+    if r:
+        wr = reading_weights(model, params, joints, reading, r**2)
+        weights, nc = np.concatenate([weights, wr]), np.concatenate([nc, np.zeros_like(wr)])
+    lo, hi = (np.sqrt(weighted_chi2_quantile(weights, q, nc)) * 1e6 for q in (0.05, 0.95))
+    return Floor(p * 1e6, None if r is None else r * 1e6, at, len(joints), b * 1e6,
+                 float(lo), float(hi))
 
 
 def floor_shares(problem, u: np.ndarray, joints: np.ndarray, cov: np.ndarray,

@@ -68,6 +68,7 @@ class Problem:
         if not self.free.any():
             raise ArmcalError("no free parameters: every parameter is fixed")
         self._check_labels()
+        self._check_harmonics()
         self._index_rows()
         self._layout()
         self.weights = np.ones(self.n_residuals)
@@ -117,6 +118,20 @@ class Problem:
                 if n < least:
                     raise RankDeficientError(f"{data.source}: label {lab!r} has {n} touches; "
                                              f"{what} needs at least {least}")
+
+    def _check_harmonics(self) -> None:
+        """An ``encoderK`` term needs 2K + 1 distinct readings of every revolute joint
+        (:func:`calib.terms.model.harmonics_supported`)."""
+        K = getattr(self.model, "harmonics", 0)
+        if not K:
+            return
+        from ..terms.model import harmonics_supported
+
+        most = harmonics_supported(self.data.joints)
+        if K > most:
+            raise ArmcalError(f"{self.data.source}: model {self.model.name}: {K} encoder "
+                              f"harmonics need {2 * K + 1} distinct readings of every joint; "
+                              f"these touches carry at most encoder{most}")
 
     def _index_rows(self) -> None:
         """Rows of the sphere and point touches, the artifact each belongs to, radii, and the
@@ -353,13 +368,14 @@ class Problem:
             r = np.concatenate([r, self._prior_residuals(u)])
         return r
 
-    def data_jacobian(self, u):
+    def data_jacobian(self, u, projected: bool = True):
         """Weighted (residuals (m,), Jacobian (m, n)) of the touches and lengths only. For a
         model with terms, the directions held fixed (:attr:`gauge`: what the geometric model
-        alone cannot determine, and held term groups) are projected out."""
+        alone cannot determine, and held term groups) are projected out unless
+        ``projected`` is False (how the data depend on every unknown)."""
         r, J = self._raw(u, True)
         J = J * self.weights[:, None]
-        if self.gauge is not None and self.gauge.size:
+        if projected and self.gauge is not None and self.gauge.size:
             s = self.column_scales
             Js = J * s
             J = (Js - (Js @ self.gauge) @ self.gauge.T) / s
@@ -378,6 +394,12 @@ class Problem:
         start = self.pack(self.nominal, np.zeros((len(self.sphere_labels), 3)),
                           np.zeros((len(self.point_labels), 3)))
         return self._prior_w * (np.asarray(u, float)[self._prior_idx] - start[self._prior_idx])
+
+    @property
+    def geometry_gauge(self) -> np.ndarray:
+        """(n, g) orthonormal column-scaled directions the geometric model alone cannot
+        determine (models with terms, :meth:`_geometric_nulls`); (n, 0) otherwise."""
+        return getattr(self, "_geometry_gauge", np.zeros((self.n_unknowns, 0)))
 
     def set_priors(self, priors) -> None:
         """Use :class:`calib.terms.priors.TermPriors`: one prior row per free term parameter of a

@@ -35,8 +35,14 @@ from .options import CMAESOptions
 from .population import History, PopulationObjective, SearchSpace, start_vector
 from .result import CalibrationResult, finish
 
-#: cma stop reasons that mean "converged" (everything else but maxiter/ftarget: "stalled")
-_CONVERGED = {"tolfun", "tolx", "tolfunhist", "tolfunrel", "tolflatfitness"}
+#: cma stop reasons that mean "converged" (everything else but maxiter/ftarget: "stalled"),
+#: and the ``fit_status`` each gives
+_CONVERGED = {"tolfun": "converged_ftol", "tolx": "converged_xtol",
+              "tolfunhist": "converged_ftol", "tolfunrel": "converged_ftol",
+              "tolflatfitness": "converged_ftol"}
+#: ``status`` -> ``fit_status`` for the stops both libraries share
+_SHARED_FIT = {"target_reached": "target_reached", "max_iterations": "generation_cap",
+               "failed": "failed", "stalled": "stalled"}
 #: cma's rules switched off (``library_stops=False``)
 _CMA_NO_STOP = {"tolfun": 0, "tolx": 0, "tolfunhist": 0, "tolfunrel": 0,
                 "tolstagnation": 10**9, "tolflatfitness": 10**9, "tolconditioncov": 0,
@@ -62,13 +68,13 @@ def cma_es(problem: Problem, u0: np.ndarray | None = None, *, seed: int | None =
                                                                      method)
     hist = History(callback)
     best_f, best_u, gen = _iterate(es, space, objective, hist, opts)
-    status, message = es.status(gen, best_f, opts)
+    status, message, fit_status = es.status(gen, best_f, opts)
     if best_u is None or not np.isfinite(best_f):
-        status, best_u = "failed", u_start
+        status, best_u, fit_status = "failed", u_start, "failed"
     used = dict(opts.as_dict(), population=es.popsize, half_width=space.half_width.tolist())
     return finish(problem, best_u, method=method, status=status, message=message,
                   iterations=gen, evaluations=objective.evaluations, history=hist.entries,
-                  started=started, extra={"options": used})
+                  started=started, extra={"options": used}, fit_status=fit_status)
 
 
 def _iterate(es, space, objective, hist, opts):
@@ -128,10 +134,33 @@ class _CmaesStrategy:
         self.opt.tell(list(zip(Z, f.tolist(), strict=True)))
 
     def status(self, gen, best_f, opts):
+        """(status, message, fit_status) after ``gen`` generations."""
         common = _status_common(gen, best_f, opts)
         if common:
-            return common, f"cmaes: {common} after {gen} generations"
-        return "converged", f"cmaes stop rule after {gen} generations"
+            return common, f"cmaes: {common} after {gen} generations", _SHARED_FIT[common]
+        rule = self.stop_rule()
+        fit = {"tolfun": "converged_ftol", "tolx": "converged_xtol"}.get(rule, "stalled")
+        return ("converged" if fit != "stalled" else "stalled",
+                f"cmaes stop rule {rule} after {gen} generations", fit)
+
+    def stop_rule(self) -> str:
+        """Which of the ``cmaes`` package's stopping rules (``CMA.should_stop``, in its
+        order) holds: tolfun (range of recent f), tolx (step), tolxup (divergence),
+        noeffect (steps below the mean's resolution), conditioncov, or none."""
+        o = self.opt
+        B, D = o._eigen_decomposition()
+        dC = np.diag(o._C)
+        if o.generation > o._funhist_term and np.ptp(o._funhist_values) < o._tolfun:
+            return "tolfun"
+        if np.all(o._sigma * dC < o._tolx) and np.all(o._sigma * o._pc < o._tolx):
+            return "tolx"
+        if o._sigma * np.max(D) > o._tolxup:
+            return "tolxup"
+        if np.any(o._mean == o._mean + 0.2 * o._sigma * np.sqrt(dC)):
+            return "noeffect"
+        if np.max(D) / np.min(D) > o._tolconditioncov:
+            return "conditioncov"
+        return "none"
 
 
 class _CmaStrategy:
@@ -178,6 +207,7 @@ class _CmaStrategy:
         message = "cma stop: " + ", ".join(f"{k}={v}" for k, v in reasons.items())
         common = _status_common(gen, best_f, opts)
         if common or "ftarget" in reasons or "maxiter" in reasons:
-            return common or ("target_reached" if "ftarget" in reasons
-                              else "max_iterations"), message
-        return ("converged" if set(reasons) & _CONVERGED else "stalled"), message
+            status = common or ("target_reached" if "ftarget" in reasons else "max_iterations")
+            return status, message, _SHARED_FIT[status]
+        hit = [_CONVERGED[k] for k in reasons if k in _CONVERGED]
+        return ("converged", message, hit[0]) if hit else ("stalled", message, "stalled")

@@ -64,11 +64,16 @@ def differential_evolution(problem: Problem, u0: np.ndarray | None = None, *,
                     init=o.init, updating="deferred", vectorized=True, x0=np.zeros(space.n))
     if t.best_u is None:
         return finish(problem, u_start, method=method, status="failed", message=res.message,
+                      fit_status="failed",
                       iterations=0, evaluations=objective.evaluations,
                       history=t.hist.entries, started=started)
     status = ("target_reached" if t.reached else "converged" if res.success
               else "max_iterations" if t.gen >= o.max_generations else "stalled")
+    # scipy's success: the population's spread of f below tol x its mean (a range of f)
+    fit_status = {"converged": "converged_ftol", "max_iterations": "generation_cap"}.get(
+        status, status)
     used = dict(o.as_dict(), half_width=space.half_width.tolist())
     return finish(problem, t.best_u, method=method, status=status, message=str(res.message),
                   iterations=t.gen, evaluations=objective.evaluations,
-                  history=t.hist.entries, started=started, extra={"options": used})
+                  history=t.hist.entries, started=started, extra={"options": used},
+                  fit_status=fit_status)

@@ -77,6 +77,9 @@ from .options import GAOptions
 from .population import History, PopulationObjective, SearchSpace, start_vector
 from .result import CalibrationResult, finish
 
+#: the GA's stopping states -> ``fit_status`` (:data:`calib.solvers.result.FIT_STATUSES`)
+_FIT_STATUS = {"max_iterations": "generation_cap", "target_reached": "target_reached",
+               "failed": "failed"}
 #: generations per compiled call (the history's ``seconds`` are measured at these steps)
 CHUNK = 64
 
@@ -135,7 +138,8 @@ def genetic_algorithm(problem: Problem, u0: np.ndarray | None = None, *,
     options_used["half_width"] = space.half_width.tolist()
     return finish(problem, best_u, method=method, status=state.status, message=state.message,
                   iterations=state.gen, evaluations=evaluations, history=hist.entries,
-                  started=started, extra={"options": options_used})
+                  started=started, extra={"options": options_used},
+                  fit_status=_FIT_STATUS[state.status])
 
 
 def _stop_check(state: _State, opts: GAOptions) -> bool:

@@ -60,9 +60,10 @@ def hybrid(name: str, stage1):
                       message=f"{name}: {first.status} ({first.message}); lm: {second.message}",
                       iterations=first.iterations + second.iterations,
                       evaluations=first.evaluations + second.evaluations, history=history,
-                      started=started,
+                      started=started, fit_status=second.fit_status,
                       extra={"options": first.extra.get("options", {}),
                              "global_status": first.status,
+                             "global_fit_status": first.fit_status,
                              "global_rms_um": first.rms_um,
                              "global_iterations": first.iterations})
 

@@ -93,7 +93,7 @@ def levenberg_marquardt(problem: Problem, u0: np.ndarray | None = None, *, callb
     extra = ({"term_priors": problem.priors.to_json()} if problem.priors is not None else {})
     return finish(problem, u, method="lm", status=run.status, message=run.message,
                   iterations=n0 + run.it, evaluations=e0 + run.nfev, history=run.history,
-                  started=started, extra=extra)
+                  started=started, extra=extra, fit_status=run.fit_status)
 
 
 def _check_start(problem: Problem, u0) -> None:
@@ -120,10 +120,14 @@ class _Iterations:
         self.s = problem.column_scales
         self.lam_floor = LAMBDA_FLOOR_TERMS if problem.model.terms else LAMBDA_FLOOR
         self.early = EARLY_REFERENCE_MOVES if problem.model.compliance else 0
-        self.status = "max_iterations"
-        self.message = f"stopped after {opts.max_iterations} iterations"
+        self._capped()
         self.it = self.nfev = self.refreshes = 0
         self.lam = None
+
+    def _capped(self) -> None:
+        """The state until a convergence rule holds: stopped at the iteration cap."""
+        self.status, self.fit_status = "max_iterations", "iteration_cap"
+        self.message = f"stopped after {self.o.max_iterations} iterations"
 
     def _record(self, u) -> None:
         self.history.append(dict(iteration=self.n0 + self.it, rms_um=objective(self.p, u) * 1e6,
@@ -148,8 +152,7 @@ class _Iterations:
                     break
                 self.refreshes += 1
                 moved = True
-                self.status = "max_iterations"
-                self.message = f"stopped after {self.o.max_iterations} iterations"
+                self._capped()
             elif self.early:
                 self.early -= 1
                 moved = self.p.set_reference(u) > 0.0
@@ -176,6 +179,7 @@ class _Iterations:
             self.lam *= 8.0
         else:
             self.status, self.message = "converged", "no further decrease possible (at a minimum)"
+            self.fit_status = "converged_minimum"
             self.it -= 1
             return u, True
         self.lam = max(self.lam / 5.0, self.lam_floor * system.smax**2)
@@ -185,8 +189,10 @@ class _Iterations:
         done = True
         if cost_new < 1e-30 or decrease <= self.o.ftol * self.cost:
             self.status, self.message = "converged", "relative decrease of the cost below ftol"
+            self.fit_status = "converged_ftol"
         elif step <= self.o.xtol * (self.o.xtol + np.linalg.norm(u / self.s)):
             self.status, self.message = "converged", "step below xtol"
+            self.fit_status = "converged_xtol"
         else:
             done = False
         self.cost = cost_new

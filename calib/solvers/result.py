@@ -4,12 +4,31 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 
 from ..linalg.subspace import RCOND, scaled_svd
 from ..problem.linearise import block_covariance, use_blocks
 from ..problem.residuals import Problem
+
+#: why a fit stopped (``fit_status``) -> whether that is convergence (docs/calibration.md,
+#: "Why a fit stopped")
+FIT_STATUSES = MappingProxyType({
+    "converged_ftol": True,  # relative decrease of the cost / range of f below its tolerance
+    "converged_xtol": True,  # step / search distribution's spread below its tolerance
+    "converged_minimum": True,  # LM: no step decreases the cost (a numerical minimum)
+    "target_reached": True,  # a population method's f reached its target (its stopping rule)
+    "iteration_cap": False,  # LM stopped at max_iterations
+    "generation_cap": False,  # a population method stopped at max_generations
+    "stalled": False,  # stopped by a rule that is not convergence (stagnation, conditioning)
+    "failed": False,  # no finite objective
+})
+
+
+def is_converged(fit_status: str) -> bool:
+    """Whether a ``fit_status`` (:data:`FIT_STATUSES`) means the fit converged."""
+    return bool(FIT_STATUSES.get(fit_status, False))
 
 
 @dataclass(frozen=True)
@@ -19,6 +38,8 @@ class CalibrationResult:
     params: (P,) all model parameters (fixed ones at their nominal) [SI];
     centres: {label: (3,)} [m]; radii: {label: r} [m]; points: {label: (3,)} [m];
     status: 'converged' | 'max_iterations' | 'target_reached' | 'stalled' | 'failed';
+    fit_status: why it stopped, one of :data:`FIT_STATUSES` (``converged``: whether that
+    is convergence);
     history: one dict per iteration/generation with at least ``iteration``, ``rms_um`` (the
     paper's f for the best parameters so far), ``evaluations``, ``seconds``;
     residuals: (m,) unweighted residuals [m] at the solution (touch order of the Problem);
@@ -46,10 +67,15 @@ class CalibrationResult:
     u: np.ndarray
     seconds: float = 0.0
     extra: dict = field(default_factory=dict)
+    fit_status: str = "failed"
 
     @property
     def rms_um(self) -> float:
         return self.rms * 1e6
+
+    @property
+    def converged(self) -> bool:
+        return is_converged(self.fit_status)
 
 
 def covariance(problem: Problem, u: np.ndarray, rcond: float = RCOND):
@@ -77,9 +103,11 @@ def covariance(problem: Problem, u: np.ndarray, rcond: float = RCOND):
 
 
 def finish(problem: Problem, u: np.ndarray, *, method: str, status: str, message: str,
-           iterations: int, evaluations: int, history: list, started: float,
+           iterations: int, evaluations: int, history: list, started: float, fit_status: str,
            with_covariance: bool = True, extra: dict | None = None) -> CalibrationResult:
     """Build the result: split unknowns, residuals, f, covariance, rank."""
+    if fit_status not in FIT_STATUSES:
+        raise ValueError(f"fit_status {fit_status!r} not one of {', '.join(FIT_STATUSES)}")
     params, centres, points, radii = problem.split(u)
     raw = problem.raw_residuals(u)
     cov, rank = covariance(problem, u) if with_covariance else (None, -1)
@@ -103,6 +131,7 @@ def finish(problem: Problem, u: np.ndarray, *, method: str, status: str, message
         u=np.asarray(u, dtype=float).copy(),
         seconds=time.perf_counter() - started,
         extra=extra or {},
+        fit_status=fit_status,
     )
 
 

@@ -2,7 +2,7 @@
 
 Terms (canonical names; a spec lists them sorted, comma-separated, after a colon):
 
-``encoderK`` (K = 1..8; ``encoder`` means ``encoder2``)
+``encoderK`` (K = 1..``MAX_HARMONIC``; ``encoder`` means ``encoder2``)
     Per revolute joint i, the reading error ``dtheta = reading - true angle =
     sum_k=1..K (a_k cos k theta + b_k sin k theta)`` with theta the reading (1st harmonic: the
     eccentricity of a single read head; 2nd: ovality; higher: graduation). The joint op's value
@@ -35,13 +35,26 @@ from ..kinematics.parameters import Parameter
 from .compliance import COLUMNS_PER_LINK, LINKS, PARAMS, compliance_basis
 from .loads import Loads
 
-MAX_HARMONIC = 8
-TERM_NAMES = ("compliance", "encoder", "encoderK (K = 1..8)")
-_ENCODER = re.compile(r"^encoder([1-8])?$")
+#: the highest harmonic order a spec may name (the scenario schema's highest graduation
+#: harmonic, so every simulated encoder has a model); what one data set can carry is checked
+#: against its readings (:func:`harmonics_supported`)
+MAX_HARMONIC = 64
+TERM_NAMES = ("compliance", "encoder", f"encoderK (K = 1..{MAX_HARMONIC})")
+_ENCODER = re.compile(r"^encoder([1-9][0-9]*)?$")
 
 
 def valid_terms_text() -> str:
-    return "compliance, encoder (= encoder2), encoder1 .. encoder8"
+    return f"compliance, encoder (= encoder2), encoder1 .. encoder{MAX_HARMONIC}"
+
+
+def harmonics_supported(joints: np.ndarray) -> int:
+    """The highest harmonic order K whose terms these readings (N, 4) can carry: for each
+    revolute joint the 2K + 1 functions 1, cos k theta, sin k theta (k <= K) are linearly
+    independent on n distinct angles exactly when n >= 2K + 1 (a trigonometric polynomial
+    of degree K has at most 2K roots in a period), so K = (fewest distinct readings - 1) // 2."""
+    q = np.asarray(joints, dtype=float)
+    distinct = min(len(np.unique(np.mod(q[:, i], 2 * np.pi))) for i in range(1, N_JOINTS))
+    return max((distinct - 1) // 2, 0)
 
 
 def canonical_spec(spec: str) -> tuple[str, tuple[str, ...], int, bool]:
@@ -65,8 +78,11 @@ def canonical_spec(spec: str) -> tuple[str, tuple[str, ...], int, bool]:
         m = _ENCODER.match(t)
         if t == "compliance" and not compliance:
             compliance = True
-        elif m and not harmonics:
+        elif m and not harmonics and int(m.group(1) or 2) <= MAX_HARMONIC:
             harmonics = int(m.group(1) or 2)
+        elif m and not harmonics:
+            raise ArmcalError(f"model spec {spec!r}: term {t!r}: at most {MAX_HARMONIC} "
+                              f"harmonics; valid terms: {valid_terms_text()}")
         else:
             what = "repeated" if (t == "compliance" or m) else "unknown"
             raise ArmcalError(f"model spec {spec!r}: {what} term {t!r}; valid terms: "

@@ -26,10 +26,10 @@ effect (a rigid arm, exact encoders) every group is held and the model predicts 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import brentq, minimize, minimize_scalar
 
 from ..units import ARCSEC
 
@@ -57,21 +57,31 @@ def term_group(name: str) -> str | None:
 class TermPriors:
     """tau: {group: prior standard deviation [SI]} (0: held at nominal); sigma: residual
     standard deviation (the problem's residual units); lr: {group: likelihood-ratio
-    statistic}; units: {group: (factor SI per unit, unit name)}."""
+    statistic}; units: {group: (factor SI per unit, unit name)}; tau_upper: {group: the
+    largest tau [SI] the data cannot exclude} -- the upper end of the profile-likelihood
+    interval ``2 (nll(tau) - nll_min) <= LR_THRESHOLD``, the other groups at their estimates
+    (the size a held group can still have in the truth; capped at ``TAU_RANGE``)."""
 
     tau: dict
     sigma: float
     lr: dict
     units: dict
+    tau_upper: dict = field(default_factory=dict)
 
     def to_json(self) -> dict:
+        def group(g):
+            f, unit = self.units[g]
+            out = {f"tau_{unit}": self.tau[g] / f, "likelihood_ratio": self.lr[g],
+                   "held": self.tau[g] == 0.0}
+            if g in self.tau_upper:
+                out[f"tau_upper_{unit}"] = self.tau_upper[g] / f
+            return out
+
         return {
             "method": "type-II maximum likelihood per group; groups with a likelihood-ratio "
                       f"statistic < {LR_THRESHOLD} held at nominal",
             "sigma": self.sigma,
-            "groups": {g: {f"tau_{self.units[g][1]}": self.tau[g] / self.units[g][0],
-                           "likelihood_ratio": self.lr[g], "held": self.tau[g] == 0.0}
-                       for g in self.tau},
+            "groups": {g: group(g) for g in self.tau},
         }
 
 
@@ -117,9 +127,9 @@ def _marginal(AtA, Atb, bb, m, gi, n_groups):
     return nll
 
 
-def estimate_priors(problem, u) -> TermPriors | None:
-    """Priors of the free term parameters of ``problem`` from its residuals at ``u`` (the
-    geometric fit, terms at nominal). None when the problem has no free term parameter."""
+def _linearised(problem, u):
+    """The type-II likelihood's inputs at ``u``: (nll, group names, units {group: (SI per
+    unit, name)}, log s2 of the residuals' mean square)."""
     names = [k.name for k in problem.unknowns]
     groups = [term_group(n) if i < problem.n_free else None for i, n in enumerate(names)]
     T = np.array([g is not None for g in groups])
@@ -140,7 +150,53 @@ def estimate_priors(problem, u) -> TermPriors | None:
     m = len(r) - Q.shape[1]
     AtA, Atb, bb = Ap.T @ Ap, Ap.T @ b, float(b @ b)
     nll = _marginal(AtA, Atb, bb, m, gi, len(gnames))
-    s2_0 = np.log(max(bb, 1e-300) / m)
+    return nll, gnames, units, np.log(max(bb, 1e-300) / m)
+
+
+def _profile_sigma(nll, p, held, bounds) -> float:
+    """min over log s2 of nll(p, held), the taus as in p."""
+    def sub(q):
+        v, gr = nll(np.concatenate([q, p[1:]]), held)
+        return v, gr[:1]
+
+    return float(minimize(sub, p[:1], jac=True, method="L-BFGS-B", bounds=bounds[:1]).fun)
+
+
+def _tau_upper(nll, best, k, held, bounds) -> float:
+    """The largest tau of group k (in its unit) that the data cannot exclude: the upper end
+    of ``{t: 2 (l(t) - min l) <= LR_THRESHOLD}`` with l(t) the likelihood profiled over sigma,
+    the other groups at ``best`` (held ones held)."""
+    others = [h for h in held if h != k]
+
+    def profile(log_t):
+        p = best.copy()
+        p[1 + k] = log_t
+        return _profile_sigma(nll, p, others, bounds)
+
+    lo, hi = bounds[1 + k]
+    at_zero = _profile_sigma(nll, best, others + [k], bounds)
+    inner = minimize_scalar(profile, bounds=(lo, hi), method="bounded",
+                            options={"xatol": 1e-3})
+    start = inner.x if inner.fun < at_zero else lo
+    level = min(at_zero, float(inner.fun)) + LR_THRESHOLD / 2
+
+    def excess(log_t):
+        return profile(log_t) - level
+
+    if excess(hi) <= 0:
+        return float(np.exp(hi))
+    if excess(start) >= 0:
+        return float(np.exp(start))
+    return float(np.exp(brentq(excess, start, hi, xtol=1e-4)))
+
+
+def estimate_priors(problem, u) -> TermPriors | None:
+    """Priors of the free term parameters of ``problem`` from its residuals at ``u`` (the
+    geometric fit, terms at nominal). None when the problem has no free term parameter."""
+    lin = _linearised(problem, u)
+    if lin is None:
+        return None
+    nll, gnames, units, s2_0 = lin
     bounds = [(s2_0 - 30.0, s2_0 + 5.0)] + [tuple(np.log(TAU_RANGE))] * len(gnames)
     # the likelihood can be flat or have several maxima: start from several values
     starts = [np.concatenate([[s2_0], np.full(len(gnames), np.log(t))]) for t in START_TAUS]
@@ -149,30 +205,32 @@ def estimate_priors(problem, u) -> TermPriors | None:
     held: list[int] = []
     lr = {}
     for k, g in enumerate(gnames):  # likelihood ratio of each group against tau_g = 0
-        others = [k] + held
-        def sub_nll(q, others=others):
-            v, gr = nll(np.concatenate([q, best[1:]]), others)
-            return v, gr[:1]
-
-        sub = minimize(sub_nll, best[:1], jac=True, method="L-BFGS-B", bounds=bounds[:1]).x
-        lr[g] = float(2.0 * (nll(np.concatenate([sub, best[1:]]), others)[0]
+        lr[g] = float(2.0 * (_profile_sigma(nll, best, [k] + held, bounds)
                              - nll(best, held)[0]))
         if lr[g] < LR_THRESHOLD:
             held.append(k)
     if held:  # re-estimate the rest without the held groups
-        free = [k for k in range(len(gnames)) if k not in held]
-
-        sel = np.concatenate([[0], 1 + np.array(free, dtype=int)])
-
-        def nll_free(q):
-            p = best.copy()
-            p[sel] = q
-            v, gr = nll(p, held)
-            return v, gr[sel]
-
-        q = minimize(nll_free, best[sel], jac=True, method="L-BFGS-B",
-                     bounds=[bounds[0]] + [bounds[1]] * len(free)).x
-        best[sel] = q
+        best = _refit(nll, best, held, bounds)
     tau = {g: (0.0 if k in held else float(np.exp(best[1 + k])) * units[g][0])
            for k, g in enumerate(gnames)}
-    return TermPriors(tau, float(np.sqrt(np.exp(best[0]))), lr, units)
+    upper = {g: _tau_upper(nll, best, k, held, bounds) * units[g][0]
+             for k, g in enumerate(gnames)}
+    return TermPriors(tau, float(np.sqrt(np.exp(best[0]))), lr, units, upper)
+
+
+def _refit(nll, best, held, bounds) -> np.ndarray:
+    """``best`` with sigma and the taus of the groups not ``held`` re-estimated."""
+    free = [k for k in range(len(best) - 1) if k not in held]
+    sel = np.concatenate([[0], 1 + np.array(free, dtype=int)])
+
+    def nll_free(q):
+        p = best.copy()
+        p[sel] = q
+        v, gr = nll(p, held)
+        return v, gr[sel]
+
+    q = minimize(nll_free, best[sel], jac=True, method="L-BFGS-B",
+                 bounds=[bounds[0]] + [bounds[1]] * len(free)).x
+    out = best.copy()
+    out[sel] = q
+    return out

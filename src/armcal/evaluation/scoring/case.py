@@ -130,19 +130,23 @@ def _heldout_metrics(problem: Problem, params: np.ndarray, q_h, true_h, f_h) -> 
             "uncalibrated_rms_um": float(np.sqrt(np.mean(err0**2)) * 1e6)}
 
 
-def _floor_metrics(problem: Problem, u: np.ndarray, scenario: dict, q_h,
+def _floor_metrics(problem: Problem, u: np.ndarray, scenario: dict, q_h, f_h,
                    heldout_rms_um: float) -> dict:
-    """The floor at the held-out joints (its two terms), the ratio to it, and the share of
-    the parameter term due to the model's column scale / tilt directions."""
+    """The floor at the held-out joints (its terms and predicted 5 % / 95 % points), the
+    ratio to it, and the share of the parameter term due to the model's column scale / tilt
+    directions. f_h (N, 3) [N]: the probe forces the held-out points are predicted with."""
     js = reading_sigma_of(scenario)
     if not np.any(js > 0):
         return {}
     # the simulated artifacts are exact: calibrated lengths carry no error
     cov = param_covariance(problem, u, js, length_sigma=0.0)
-    fl = floor(problem, u, q_h, "heldout", joint_sigma=js, cov=cov)
+    fl = floor(problem, u, q_h, "heldout", joint_sigma=js, cov=cov, forces=f_h)
     out = {"floor_um": fl.total_um, "floor_param_um": fl.param_um,
            "floor_reading_um": fl.reading_um,
-           "floor_ratio": heldout_rms_um / fl.total_um if fl.total_um > 0 else None}
+           "floor_ratio": heldout_rms_um / fl.total_um if fl.total_um > 0 else None,
+           "floor_p05_um": fl.p05_um, "floor_p95_um": fl.p95_um}
+    if problem.priors is not None:
+        out["floor_bias_um"] = fl.bias_um
     for group, share in floor_shares(problem, u, q_h, cov).items():
         out[f"floor_share_{group}"] = share
     return out
@@ -181,7 +185,7 @@ def score_case(case: Case, dataset_path: str) -> dict:
                 "evaluations": res.evaluations, "rank": res.rank,
                 "n_unknowns": res.n_unknowns, "history": _downsample(res.history),
                 "calib_seconds": calib_seconds})
-    out.update(_floor_metrics(problem, res.u, ds.scenario, q_h, out["heldout_rms_um"]))
+    out.update(_floor_metrics(problem, res.u, ds.scenario, q_h, f_h, out["heldout_rms_um"]))
     truth = _true_params(problem.model.name, ds.truth, dataset_path)
     if truth is not None:
         out["param_error_id"] = param_error_id(problem, res.u, res.params - truth)
