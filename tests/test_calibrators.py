@@ -319,3 +319,27 @@ def test_pm_min_floors_the_mutation_rate(case):
     assert [e["rms_um"] for e in a.history] != [e["rms_um"] for e in b.history]
     with pytest.raises(ArmcalError, match="pm_min"):
         calibrate(case["problem"], "nga", pm_min=1.5)
+
+
+def test_every_calibrator_says_why_it_stopped(case):
+    """fit_status / converged (docs/calibration.md, "Why a fit stopped"): caps are not
+    convergence, the methods' own rules are; a hybrid reports its LM stage's."""
+    from armcal.calib.solvers.result import FIT_STATUSES
+
+    p = case["problem"]
+    lm = calibrate(p, "lm")
+    assert lm.converged and lm.fit_status.startswith("converged_")
+    capped = calibrate(p, "lm", max_iterations=1)
+    assert capped.fit_status == "iteration_cap" and not capped.converged
+    ga = calibrate(p, "nga", seed=1, max_generations=5, target_um=0.001)
+    assert ga.fit_status == "generation_cap" and not ga.converged and ga.rms_um > 0.001
+    hit = calibrate(p, "nga", seed=1, target_um=200.0)
+    assert hit.fit_status == "target_reached" and hit.converged
+    cm = calibrate(p, "cmaes", seed=1, max_generations=3)
+    assert cm.fit_status == "generation_cap"
+    de = calibrate(p, "de", seed=1, max_generations=3)
+    assert de.fit_status == "generation_cap"
+    hy = calibrate(p, "cmaes+lm", seed=1, max_generations=3)
+    assert hy.fit_status == lm.fit_status and hy.extra["global_fit_status"] == "generation_cap"
+    for r in (lm, capped, ga, hit, cm, de, hy):
+        assert r.fit_status in FIT_STATUSES

@@ -41,7 +41,9 @@ def test_calibrate_predict_round_trip(tmp_path, probes, noisy_set, capsys, heldo
     assert d["schema_version"] == 1 and d["model"] == "rpy"
     assert all(set(j) == {"alpha_rad", "beta_rad", "gamma_rad", "dx_mm", "dy_mm", "dz_mm"}
                for j in d["parameters"])
-    assert set(d["fit"]) >= {"method", "status", "rms_um", "iterations", "history"}
+    assert set(d["fit"]) >= {"method", "status", "rms_um", "iterations", "history",
+                             "converged", "fit_status"}
+    assert d["fit"]["converged"] is True and d["fit"]["fit_status"].startswith("converged_")
     assert {"armcal_version", "input_sha256", "command"} <= set(d["provenance"])
     # rms_um is the paper's f for exactly the parameters and centres in the file
     c = read_calibration(cal)
@@ -63,6 +65,19 @@ def test_calibrate_predict_round_trip(tmp_path, probes, noisy_set, capsys, heldo
     np.testing.assert_allclose(rows[:, :3] / 1e3, c.model.tips(c.params, heldout_joints[:20]),
                                atol=1e-15)
     assert np.all((rows[:, 3:] > 0.01) & (rows[:, 3:] < 20))
+
+
+def test_calibrate_warns_when_the_fit_did_not_converge(tmp_path, probes, capsys):
+    cal = tmp_path / "cal.json"
+    code, _, err = run(["calibrate", probes, "--model", "rpy", "--sphere-radius-mm", 12.5,
+                        "--max-iterations", 1, "--out", cal], capsys)
+    assert code == 0, err
+    assert "NOT converged: iteration_cap" in err
+    assert "warning: the fit did not converge (iteration_cap" in err
+    assert json.loads(cal.read_text())["fit"]["converged"] is False
+    code, _, err = run(["calibrate", probes, "--model", "rpy", "--sphere-radius-mm", 12.5,
+                        "--out", tmp_path / "ok.json"], capsys)
+    assert code == 0 and "(converged," in err and "warning" not in err
 
 
 def test_calibration_file_round_trip_is_exact(tmp_path, probes, capsys):

@@ -46,7 +46,7 @@ def small_run(tmp_path_factory):
     return out, r
 
 
-def check_outputs(out, n_datasets: int) -> list[dict]:
+def check_outputs(out, n_datasets: int, seeds: int = 3) -> list[dict]:
     """The contract of verdicts.json, every verdict consistent with its interval, and the
     report's verdict prose generated from exactly these entries."""
     entries = json.loads((out / "verdicts.json").read_text())
@@ -54,7 +54,10 @@ def check_outputs(out, n_datasets: int) -> list[dict]:
     for e in entries:
         assert problems(e) == [], (e["id"], problems(e))
         assert consistent(e), e["id"]
-        assert e["verdict"] in VERDICTS and e["ours"]["n"] == n_datasets
+        assert e["verdict"] in VERDICTS
+        o = e["ours"]  # n: the datasets of a mean, the runs of a share or a quantile
+        assert o["n"] == (n_datasets if o["of"] == "datasets" else n_datasets * seeds)
+        assert o["coverage"] >= 0.9, (e["id"], o)  # simulated at this n (stats.coverage)
     text = (out / "report.md").read_text()
     section = text[text.index("## Verdicts on the paper's claims"):
                    text.index("## Why the normalized GA is slower")]
@@ -67,6 +70,10 @@ def check_outputs(out, n_datasets: int) -> list[dict]:
     # every verdict word printed in bold in the section belongs to an entry, in order
     said = re.findall(r"\*\*(confirmed|not reproduced|refuted|inconclusive)\*\*", section)
     assert said == [e["verdict"] for e in main] * 2  # the table, then the sentences
+    for e in entries:  # every interval printed with its n and its simulated coverage
+        o = e["ours"]
+        assert f"n = {o['n']} {o['of']}, {o['interval']}, coverage " \
+               f"{100 * o['coverage']:.0f} %" in text, e["id"]
     assert "Refuted:" not in text and "Confirmed." not in text  # no fixed verdict text
     return entries
 
@@ -175,8 +182,9 @@ def test_quick_run_from_the_cli(tmp_path):
 
 
 # ------------------------------------------------------------- conclusions follow the numbers
-def _v(verdict, lo=1.0, hi=2.0):
-    return {"verdict": verdict, "ours": {"value": 1.5, "ci95": [lo, hi], "n": 4}}
+def _v(verdict, lo=1.0, hi=2.0, paper=1.5):
+    return {"verdict": verdict, "paper": paper,
+            "ours": {"value": 1.5, "ci95": [lo, hi], "n": 4}}
 
 
 def test_a_conclusion_is_drawn_only_when_the_verdicts_say_so():
@@ -184,8 +192,13 @@ def test_a_conclusion_is_drawn_only_when_the_verdicts_say_so():
 
     setup = {"nominal_f_um": {"value": 230.0, "ci95": [200.0, 260.0], "n": 4}}
     vs = {"start_f_ga@paper": _v("not reproduced"), "start_f_nga@paper": _v("not reproduced"),
-          "start_f_ga@box3": _v("confirmed"), "start_f_nga@box3": _v("not reproduced")}
+          "start_f_ga@box3": _v("confirmed"), "start_f_nga@box3": _v("confirmed")}
     assert "was of about that scale" in start_sentences(vs, setup)[0]
+    # one estimate judged against two paper values: the split is said, no conclusion drawn
+    vs["start_f_nga@box3"] = _v("not reproduced", paper=2.5)
+    text = start_sentences(vs, setup)[0]
+    assert "about that scale" not in text and "contains 1.5 and excludes 2.5" in text
+    assert "no conclusion is drawn" in text
     vs["start_f_ga@box3"] = _v("not reproduced")
     assert "does not reproduce the paper's start either" in start_sentences(vs, setup)[0]
     vs["start_f_ga@paper"] = _v("confirmed")

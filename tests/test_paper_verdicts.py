@@ -114,45 +114,79 @@ def test_contract_problems_are_named():
 
 # ---------------------------------------------------------------------------- statistics
 def test_censored_median_and_ratio():
-    g = np.array([[100.0, np.inf, 300.0], [np.inf, np.inf, 200.0]])[None]
-    assert stats.median(g)[0] == 300.0  # 3 of 6 reached the target by 300
-    g = np.array([[100.0, np.inf, np.inf], [np.inf, np.inf, 200.0]])[None]
-    assert stats.median(g)[0] == np.inf  # 4 of 6 runs beyond the cap
-    g2 = np.array([[100.0, 150.0, 300.0], [np.inf, 250.0, 200.0]])[None]
-    assert stats.median(g2)[0] == 200.0  # the lower median: half reached it by 200
-    assert np.isnan(stats.ratio_of_medians(g, g)[0])
-    assert stats.ratio_of_medians(g, g2)[0] == np.inf
-    assert stats.ratio_of_medians(g2, g)[0] == 0.0
+    iv = stats.Intervals(2, 3)
+    g = np.array([[100.0, np.inf, 300.0], [np.inf, np.inf, 200.0]])
+    assert iv.quantile(g, 0.5).value == 300.0  # 3 of 6 reached the target by 300
+    g = np.array([[100.0, np.inf, np.inf], [np.inf, np.inf, 200.0]])
+    assert iv.quantile(g, 0.5).value is None  # 4 of 6 runs beyond the cap: undefined
+    g2 = np.array([[100.0, 150.0, 300.0], [np.inf, 250.0, 200.0]])
+    assert iv.quantile(g2, 0.5).value == 200.0  # the lower median: half reached it by 200
+    assert iv.quantile_ratio(g, g, 0.5).value is None  # inf / inf: undefined
+    assert iv.quantile_ratio(g, g2, 0.5).value is None  # inf: beyond the cap
+    assert iv.quantile_ratio(g2, g, 0.5).value == 0.0
 
 
-def test_interval_counts_undefined_replicates_against_both_sides():
-    reps = np.concatenate([np.full(90, 2.0), np.full(10, np.nan)])
-    assert stats.percentile_interval(reps) == (None, None)
-    reps = np.concatenate([np.full(99, 2.0), np.full(1, np.nan)])
-    assert stats.percentile_interval(reps) == (2.0, 2.0)
+def test_order_statistic_ranks_are_the_binomial_ones():
+    """P(x_(l) <= median <= x_(u)) >= 95 % for 12 runs: x_(3) and x_(10) (1 - 2 x 0.0193)."""
+    from scipy.stats import binom
+
+    assert stats.order_ranks(12, 0.5) == (3, 10)
+    l, u = stats.order_ranks(50, 0.25)
+    assert binom.cdf(l - 1, 50, 0.25) <= 0.025 < binom.cdf(l, 50, 0.25)
+    assert binom.sf(u - 1, 50, 0.25) <= 0.025 < binom.sf(u - 2, 50, 0.25)
+    assert stats.order_ranks(12, 0.25)[0] is None  # too few runs below: unbounded
 
 
-def test_bootstrap_resamples_datasets_then_seeds():
-    boot = stats.Bootstrap(4, 3, replicates=2000)
-    same = boot.estimate(stats.mean, np.full((4, 3), 5.0))
-    assert (same.value, same.lo, same.hi, same.n) == (5.0, 5.0, 5.0, 4)
+def test_intervals_of_means_shares_and_ratios():
+    from scipy.stats import binomtest
+
+    iv = stats.Intervals(4, 3)
+    same = iv.mean(np.full((4, 3), 5.0))
+    assert (same.value, same.lo, same.hi, same.n, same.of) == (5.0, 5.0, 5.0, 4, "datasets")
     per_dataset = np.array([[1.0], [2.0], [3.0], [4.0]])  # once per dataset: (n, 1)
-    e = boot.estimate(stats.mean, per_dataset)
-    assert e.value == 2.5 and 1.0 < e.lo < 2.5 < e.hi < 4.0
-    seeds_only = np.tile([1.0, 2.0, 3.0], (4, 1))  # spread among seeds only
-    e = boot.estimate(stats.mean, seeds_only)
-    assert e.lo < 2.0 < e.hi and e.hi - e.lo < 1.0
+    e = iv.mean(per_dataset)
+    half = 3.182446305284263 * np.std([1, 2, 3, 4], ddof=1) / 2  # t(0.975, 3)
+    assert (e.value, e.lo, e.hi) == pytest.approx((2.5, 2.5 - half, 2.5 + half))
+    hits = np.array([[1, 0, 1], [1, 1, 1], [0, 0, 1], [1, 0, 0]], bool)
+    e = iv.share(hits)
+    ci = binomtest(7, 12).proportion_ci(0.95, method="exact")
+    assert (e.value, e.lo, e.hi, e.n, e.of) == pytest.approx((7 / 12, ci.low, ci.high, 12,
+                                                              "runs"))
+    a, b = np.array([[2.0], [2.2], [1.9], [2.1]]), np.array([[1.0], [1.1], [0.9], [1.0]])
+    r = iv.ratio(a, b)
+    assert r.lo < 2.05 < r.hi and r.method == "fieller"
+    assert iv.ratio(a, b - 1.0).hi is None  # the denominator straddles 0: unbounded
 
 
-def test_bootstrap_interval_covers_the_true_mean():
-    """Datasets with their own offset (sd 1) and seeds around it (sd 1): the 95 % interval
-    of the mean covers the true mean in about 95 % of experiments."""
+def test_every_interval_covers_at_the_n_used():
+    """Each interval's simulated coverage (stats.SIMULATED) is >= 90 % at the quick (4 x 3)
+    and full (10 x 5) plans; and the simulation itself is right: for normal data the t
+    interval's coverage is 95 % (checked here by an independent simulation)."""
+    for n, s in ((4, 3), (10, 5)):
+        for method in stats.SIMULATED:
+            assert stats.coverage(method, n, s) >= 0.90, (method, n, s)
+        assert stats.coverage("order statistic", n, s, 0.25) >= 0.90
     rng = np.random.default_rng(7)
-    n, s, trials = 20, 3, 300
-    boot = stats.Bootstrap(n, s, replicates=1000)
-    hits = 0
-    for _ in range(trials):
-        x = rng.normal(0, 1, (n, 1)) + rng.normal(0, 1, (n, s))
-        e = boot.estimate(stats.mean, x)
-        hits += e.lo <= 0.0 <= e.hi
-    assert 0.85 <= hits / trials <= 0.99
+    x = rng.normal(0, 1, (4000, 4, 1)) + rng.normal(0, 1, (4000, 4, 3))
+    _, lo, hi = stats.t_interval(x.mean(-1))
+    assert np.mean((lo <= 0) & (0 <= hi)) == pytest.approx(0.95, abs=0.012)
+
+
+def test_one_estimate_with_two_verdicts_is_explained():
+    """Two claims judged on one estimate whose verdicts differ get one generated sentence
+    saying why (the paper's values), and none when they agree."""
+    from armcal.evaluation.paper.report import one_estimate_notes
+
+    ours = {"value": 3149.0, "ci95": [2837.0, 3461.0], "n": 4, "of": "datasets",
+            "interval": "t", "coverage": 0.93}
+    a = dict(_entry("numeric", 3500.0, 0.0, 2837.0, 3461.0), ours=ours, unit="um",
+             claim="starts at 3500")
+    b = dict(_entry("numeric", 3200.0, 0.0, 2837.0, 3461.0), ours=ours, unit="um",
+             claim="starts at 3200")
+    for e in (a, b):
+        e["rule"] = explain(e["kind"], e["paper"], e["null"], 2837.0, 3461.0)
+    assert a["verdict"] == "not reproduced" and b["verdict"] == "confirmed"
+    notes = one_estimate_notes([a, b])
+    assert len(notes) == 1 and "no conclusion is drawn" in notes[0]
+    assert "against 3500 um not reproduced" in notes[0] and "n = 4 datasets" in notes[0]
+    assert one_estimate_notes([a, dict(b, verdict=a["verdict"])]) == []

@@ -128,6 +128,8 @@ def result_to_calibration(res: CalibrationResult, problem: Problem, args, nomina
     fit = {
         "method": res.method,
         "status": res.status,
+        "converged": res.converged,
+        "fit_status": res.fit_status,
         "message": res.message,
         "rms_um": res.rms_um,
         "iterations": res.iterations,
@@ -198,11 +200,17 @@ def cmd_calibrate(args) -> int:
     cal = result_to_calibration(res, problem, args, nominal_src)
     write_calibration(args.out, cal)
     if verbose:
+        how = "converged" if res.converged else f"NOT converged: {res.fit_status}"
         print(f"armcal calibrate: {problem.model.name}/{res.method} on {len(data)} touches, "
               f"{len(problem.sphere_labels)} spheres: f = {res.rms_um:.4f} um "
-              f"({res.status}, {res.iterations} iterations, "
+              f"({how}, {res.iterations} iterations, "
               f"{time.perf_counter() - started:.2f} s); rank {res.rank}/{res.n_unknowns}"
               f" -> {args.out}", file=sys.stderr)
+    if not res.converged:
+        print(f"armcal calibrate: warning: the fit did not converge ({res.fit_status}: "
+              f"{res.message}); its parameters are those of an unfinished fit (raise "
+              "--max-iterations, or see docs/calibration.md, 'Why a fit stopped')",
+              file=sys.stderr)
         if problem.model.base.name == "dh" and res.status == "max_iterations":
             print("armcal calibrate: note: DH is singular where consecutive axes are parallel "
                   "(joints 1-2 of this arm; the column and joint 1 are coaxial): a small tilt "

@@ -12,7 +12,7 @@ import numpy as np
 from armcal.calib import get_model
 
 from .collect import Runs
-from .fmt import est, generations, points, share, short
+from .fmt import basis, est, generations, points, share, short
 from .numbers import LABELS, PAPER_TABLE2, TARGET_UM
 from .plan import BOX3, PAPER, PM_MIN_VALUES, pm_min_reading
 from .rules import VERDICTS
@@ -32,8 +32,10 @@ def verdict_sentence(v: dict) -> str:
     """One claim: what the paper says, our value with its interval, the rule, the verdict."""
     o = v["ours"]
     s = (f"**{v['claim']}** ({v['source']}). Paper: {paper_value(v)}. Ours: "
-         f"{est(o, unit=v['unit'])} (n = {o['n']} datasets x {v['seeds_per_dataset']} GA "
-         f"seeds). {v['rule'][0].upper()}{v['rule'][1:]}: **{v['verdict']}**.")
+         f"{est(o, unit=v['unit'])}; {v['seeds_per_dataset']} GA seeds per dataset. "
+         f"{v['rule'][0].upper()}{v['rule'][1:]}: **{v['verdict']}**.")
+    if v.get("unconverged"):
+        s += f" {v['unconverged']}"
     d = v["details"]
     if "hit_rate_ga" in d:
         q = "median" if "median_generations_ga" in d else "first_quartile"
@@ -54,11 +56,32 @@ def _cap(v: dict) -> int | None:
 
 
 def verdict_table(verdicts: list[dict]) -> list[str]:
-    lines = ["| claim | paper | ours [95 % interval] | n | verdict |", "|---|---|---|---|---|"]
+    lines = ["| claim | paper | ours [95 % interval] | n, interval, simulated coverage | "
+             "verdict |", "|---|---|---|---|---|"]
     for v in verdicts:
-        lines.append(f"| {v['claim']} | {paper_value(v)} | {est(v['ours'], unit=v['unit'])} "
-                     f"| {v['ours']['n']} | **{v['verdict']}** |")
+        lines.append(f"| {v['claim']} | {paper_value(v)} | "
+                     f"{est(v['ours'], unit=v['unit'], with_basis=False)} | "
+                     f"{basis(v['ours'])} | **{v['verdict']}** |")
     return lines
+
+
+def one_estimate_notes(verdicts: list[dict]) -> list[str]:
+    """A sentence for every set of claims judged on one estimate (the same value and
+    interval) whose verdicts differ: why (the paper's values, not our data)."""
+    groups: dict = {}
+    for v in verdicts:
+        key = (v["ours"]["value"], tuple(v["ours"]["ci95"]), v["unit"])
+        groups.setdefault(key, []).append(v)
+    out = []
+    for (_, _, unit), vs in groups.items():
+        if len({v["verdict"] for v in vs}) < 2:
+            continue
+        each = "; ".join(f"against {paper_value(v)} {v['verdict']} ({v['rule']})" for v in vs)
+        out.append(f"- *One estimate, several verdicts*: {' / '.join(v['claim'] for v in vs)} "
+                   f"rest on the same estimate, {est(vs[0]['ours'], unit=unit)}: {each}. The "
+                   "verdicts differ by the paper's values, not by our data; no conclusion is "
+                   "drawn from the difference.")
+    return out
 
 
 def verdict_section(verdicts: list[dict]) -> list[str]:
@@ -73,7 +96,7 @@ def verdict_section(verdicts: list[dict]) -> list[str]:
             "excludes it, *inconclusive* otherwise; a directional claim is *confirmed* or "
             "*refuted* when the interval lies wholly on one side of the null, *inconclusive* "
             "when it does not. Written to `verdicts.json`.", "", *verdict_table(main), "",
-            *[f"- {verdict_sentence(v)}" for v in main], ""]
+            *[f"- {verdict_sentence(v)}" for v in main], *one_estimate_notes(main), ""]
 
 
 # ---------------------------------------------------------------------- reading, setup
@@ -121,13 +144,24 @@ def start_sentences(vs: dict, setup: dict) -> list[str]:
             if e["verdict"] == "confirmed"]
     ours = [k for k, e in (("general GA", ga), ("normalized GA", nga))
             if e["verdict"] == "confirmed"]
-    if fits and not ours:
+    if len(fits) == 1 and bga["ours"] == bnga["ours"]:
+        s += (" Both rest on one estimate (the GAs share generation 1), whose interval "
+              f"{_contains(bga)} {short(bga['paper'])} and {_contains(bnga)} "
+              f"{short(bnga['paper'])} um: the split is the paper's two values, and no "
+              "conclusion is drawn from it.")
+    elif len(fits) == 2 and not ours:
         s += (f" A box of that scale reproduces the paper's start ({' and '.join(fits)}), "
               "ours does not: the paper's search box was of about that scale, and Table 2's "
               "early rows under our default box are not like with like.")
     elif not fits and not ours:
         s += " A box of that scale does not reproduce the paper's start either."
     return [s, ""]
+
+
+def _contains(v: dict) -> str:
+    lo, hi = v["ours"]["ci95"]
+    inside = (lo is None or lo <= v["paper"]) and (hi is None or v["paper"] <= hi)
+    return "contains" if inside else "excludes"
 
 
 def floor_sentence(setup: dict) -> list[str]:
@@ -176,10 +210,14 @@ def run_paragraph(meta: dict) -> list[str]:
             f"({meta['worker_seconds']:.0f} s of worker time, {meta['ga_seconds']:.0f} s of it "
             f"in the paper's GAs). Load average at the start {load[0]:.2f} on "
             f"{meta['cores']} cores: {shared}.", "",
-            "Intervals: 95 %, hierarchical bootstrap over datasets, then GA seeds "
-            f"({meta['replicates']} replicates); n is the number of datasets. Tables: mean "
-            "± sd over every run; generation counts: medians, a run that stopped at the cap "
-            "counting as beyond it (docs/paper-repro.md).", ""]
+            "Intervals: 95 %; means, their differences and ratios over datasets (Student's "
+            "t, paired t, Fieller), shares and quantiles over runs (Clopper-Pearson, order "
+            "statistics; a ratio of two or a difference of two shares: both at 97.5 %, end to "
+            "end). Every interval is printed with its n, whether n counts datasets or runs, "
+            "and its coverage at that n simulated under stated distributions "
+            f"({meta['coverage_simulations']} simulations; docs/paper-repro.md, "
+            "'Statistics'). Tables: mean ± sd over every run; generation counts: medians, a "
+            "run that stopped at the cap counting as beyond it.", ""]
 
 
 # --------------------------------------------------------------------------- NGA study

@@ -24,7 +24,7 @@ from .execute import default_workers, run_plan
 from .pictures import paper_pictures, picture_lines
 from .plan import Plan, full_plan, quick_plan
 from .plot import plot
-from .stats import REPLICATES, Bootstrap
+from .stats import COVERAGE_SIMULATIONS, Intervals
 
 
 def _bar(plan: Plan, progress: bool):
@@ -45,7 +45,7 @@ def _meta(plan: Plan, res: dict, runs: Runs, seconds: float, load) -> dict:
             "load_at_start": list(load), "n_runs": len(recs),
             "worker_seconds": sum(res["task_seconds"]) + sum(res["data_seconds"].values()),
             "ga_seconds": sum(r["seconds"] for r in recs if r["method"] in ("ga", "nga")),
-            "data_seconds": res["data_seconds"], "replicates": REPLICATES,
+            "data_seconds": res["data_seconds"], "coverage_simulations": COVERAGE_SIMULATIONS,
             "source": first["source"], "rpy_exact": first["rpy_exact"]}
 
 
@@ -66,7 +66,7 @@ def reproduce_paper(out_dir, quick: bool = False, progress: bool = True, data_so
     if bar is not None:
         bar.close()
     runs = Runs(res["records"], res["info"], plan.datasets, plan.ga_seeds, plan.seed)
-    boot = Bootstrap(runs.n, runs.s)
+    boot = Intervals(runs.n, runs.s)
     verdicts_text = dumps(claims.verdicts(runs, boot))
     verdicts = json.loads(verdicts_text)  # the report says what the file says
     setup, nga = study.setup(runs, boot), study.nga_study(runs, boot)

@@ -70,7 +70,8 @@ def run_spec(spec: RunSpec, problems: Problems, dataset: int, seed: int, plan: P
     werr = workspace_errors(p.model, r.params, problems.data)
     rec = {
         "key": spec.key, "model": spec.model, "method": spec.method, "reading": spec.reading,
-        "dataset": dataset, "seed": seed, "status": r.status, "iterations": r.iterations,
+        "dataset": dataset, "seed": seed, "status": r.status, "fit_status": r.fit_status,
+        "converged": r.converged, "iterations": r.iterations,
         "cap": options.get("max_iterations", options.get("max_generations")),
         "generations_to_target": r.iterations if r.status == "target_reached" else None,
         "evaluations": r.evaluations, "seconds": r.seconds, "rms_um": r.rms_um,

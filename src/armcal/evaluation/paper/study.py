@@ -20,8 +20,6 @@ from .plan import BOX3, PM_MIN_VALUES, pm_min_reading
 PAPER_KEYS = tuple(f"{m}/{k}" for m in ("rpy", "dh") for k in ("lm", "ga", "nga"))
 
 
-def _est(boot, stat, *arrays, least: float = -np.inf) -> dict:
-    return boot.estimate(stat, *arrays, least=least).as_dict()
 
 
 def stopped(runs: Runs, key: str) -> dict:
@@ -35,24 +33,24 @@ def stopped(runs: Runs, key: str) -> dict:
             "iterations": [r["iterations"] for r in recs]}
 
 
-def setup(runs: Runs, boot: stats.Bootstrap) -> dict:
+def setup(runs: Runs, boot: stats.Intervals) -> dict:
     """Our start error, the floor LM reaches, the stop's distance from it, and how every
     (model, method) of the paper stopped."""
     f_lm = runs.matrix("rpy/lm", "rms_um")
     out = {
-        "nominal_f_um": _est(boot, stats.mean, runs.nominal("rpy", "rms_um")),
-        "nominal_workspace_um": _est(boot, stats.mean, runs.nominal("rpy", "workspace_um")),
-        "floor_um": _est(boot, stats.mean, f_lm),
-        "stop_over_floor": _est(boot, lambda a: TARGET_UM / stats.mean(a), f_lm),
+        "nominal_f_um": boot.mean(runs.nominal("rpy", "rms_um")).as_dict(),
+        "nominal_workspace_um": boot.mean(runs.nominal("rpy", "workspace_um")).as_dict(),
+        "floor_um": boot.mean(f_lm).as_dict(),
+        "stop_over_floor": boot.reciprocal(TARGET_UM, f_lm).as_dict(),
         "target_um": TARGET_UM,
         "stopped": {k: stopped(runs, k) for k in PAPER_KEYS if runs.has(k)},
-        "f_um": {k: _est(boot, stats.mean, runs.matrix(k, "rms_um")) for k in PAPER_KEYS
+        "f_um": {k: boot.mean(runs.matrix(k, "rms_um")).as_dict() for k in PAPER_KEYS
                  if runs.has(k)},
     }
     return out
 
 
-def rates(runs: Runs, boot: stats.Bootstrap, key: str = "rpy/nga") -> dict | None:
+def rates(runs: Runs, boot: stats.Intervals, key: str = "rpy/nga") -> dict | None:
     """The normalized GA's rates by class of parent (:mod:`instrument`), pooled over every
     slot of every generation of the runs: mean Pm and Pc, the share of mating-pool slots and
     the share of all mutation each class gets; and Pm averaged over all slots. None if the
@@ -68,28 +66,27 @@ def rates(runs: Runs, boot: stats.Bootstrap, key: str = "rpy/nga") -> dict | Non
     mutation = sum(m("sum", "pm", c) for c in CLASSES)
     for c in CLASSES:
         for r in ("pm", "pc"):
-            out[r][c] = _est(boot, stats.ratio_of_means, m("sum", r, c), m("count", r, c))
-        out["share"][c] = _est(boot, stats.ratio_of_means, m("count", "pm", c), slots)
-        out["mutation_share"][c] = _est(boot, stats.ratio_of_means, m("sum", "pm", c),
-                                        mutation)
-    out["pm_mean"] = _est(boot, stats.ratio_of_means, mutation, slots)
+            out[r][c] = boot.ratio(m("sum", r, c), m("count", r, c)).as_dict()
+        out["share"][c] = boot.ratio(m("count", "pm", c), slots).as_dict()
+        out["mutation_share"][c] = boot.ratio(m("sum", "pm", c), mutation).as_dict()
+    out["pm_mean"] = boot.ratio(mutation, slots).as_dict()
     return out
 
 
-def box(runs: Runs, boot: stats.Bootstrap) -> dict | None:
+def box(runs: Runs, boot: stats.Intervals) -> dict | None:
     """f at generations 1, 300 and at the stop [um] of the paper-scale box runs, per GA."""
     out = {}
     for k in ("ga", "nga"):
         key = f"rpy/{k}@{BOX3}"
         if not runs.has(key):
             return None
-        out[k] = {"start_um": _est(boot, stats.mean, runs.matrix(key, "start_um")),
-                  "f300_um": _est(boot, stats.mean, runs.matrix(key, ("f_at_um", "300"))),
-                  "final_um": _est(boot, stats.mean, runs.matrix(key, "rms_um"))}
+        out[k] = {"start_um": boot.mean(runs.matrix(key, "start_um")).as_dict(),
+                  "f300_um": boot.mean(runs.matrix(key, ("f_at_um", "300"))).as_dict(),
+                  "final_um": boot.mean(runs.matrix(key, "rms_um")).as_dict()}
     return out
 
 
-def pm_min_effect(runs: Runs, boot: stats.Bootstrap) -> dict:
+def pm_min_effect(runs: Runs, boot: stats.Intervals) -> dict:
     """pm_min -> the normalized GA with Pm floored at pm_min against the paper's formula:
     ``speedup`` (median generations, formula / floored) and ``hit_rate_gain`` (share of runs
     reaching the target, floored minus formula), each with its interval."""
@@ -100,12 +97,12 @@ def pm_min_effect(runs: Runs, boot: stats.Bootstrap) -> dict:
         if runs.has(key):
             g = generations_of(runs, key)
             out[f"{v:g}"] = {
-                "speedup": _est(boot, stats.ratio_of_medians, base, g, least=0.0),
-                "hit_rate_gain": _est(boot, stats.difference_of_means, np.isfinite(g),
-                                      np.isfinite(base))}
+                "speedup": boot.quantile_ratio(base, g, 0.5).as_dict(),
+                "hit_rate_gain": boot.share_difference(np.isfinite(g),
+                                                       np.isfinite(base)).as_dict()}
     return out
 
 
-def nga_study(runs: Runs, boot: stats.Bootstrap) -> dict:
+def nga_study(runs: Runs, boot: stats.Intervals) -> dict:
     return {"rates": rates(runs, boot), "pm_min_effect": pm_min_effect(runs, boot),
             "box": box(runs, boot)}

@@ -22,21 +22,21 @@ def _col(runs: Runs, key: str, field) -> list:
     return runs.matrix(key, field).ravel().tolist() if runs.has(key) else []
 
 
-def final_cell(runs: Runs, key: str, boot: stats.Bootstrap, digits: str = "{:.2f}") -> str:
+def final_cell(runs: Runs, key: str, boot: stats.Intervals, digits: str = "{:.2f}") -> str:
     """'f (iterations)': f mean ± sd; iterations: a GA's median generations to the target,
     LM's mean iterations; and how many runs stopped at the cap."""
     f = spread(_col(runs, key, "rms_um"), digits)
     rec = runs.records(key)
     cap, capped = rec[0]["cap"], sum(r["status"] == "max_iterations" for r in rec)
     if key.split("/")[1].split("@")[0] in ("ga", "nga"):
-        med = boot.estimate(stats.median, generations_of(runs, key)).as_dict()
+        med = boot.quantile(generations_of(runs, key), 0.5).as_dict()
         it = f"median {generations(med, cap)}"
     else:
         it = spread(_col(runs, key, "iterations"), "{:.0f}")
     return f"{f} ({it}; {capped}/{len(rec)} at the {cap} cap)"
 
 
-def table2(runs: Runs, boot: stats.Bootstrap) -> list[str]:
+def table2(runs: Runs, boot: stats.Intervals) -> list[str]:
     lines = ["| iteration | LSQ (ours) | LSQ (paper) | generation | general GA (ours) | "
              "general GA (paper) | normalized GA (ours) | normalized GA (paper) |",
              "|---|---|---|---|---|---|---|---|"]
@@ -58,7 +58,7 @@ def table2(runs: Runs, boot: stats.Bootstrap) -> list[str]:
     return lines
 
 
-def table4(runs: Runs, boot: stats.Bootstrap) -> list[str]:
+def table4(runs: Runs, boot: stats.Intervals) -> list[str]:
     lines = ["| algorithm | DH (ours) | DH (paper) | RPY (ours) | RPY (paper) | "
              "iterations (paper) |", "|---|---|---|---|---|---|"]
     for k in ("lm", "ga", "nga"):

@@ -21,7 +21,8 @@ best rigid alignment), ``uncalibrated_rms_um`` (the nominal model, same measure)
 (share of the parameter term due to the column's scale / tilt directions), ``param_error_id``
 (RPY/rpy+ with exact truth: norm of the parameter error projected on the identifiable
 subspace, column units mrad and mm), ISO figures ``iso_*``, and the calibrator's
-``iterations``, ``evaluations``, ``calib_status``, ``rank``, ``history``.
+``iterations``, ``evaluations``, ``calib_status``, ``converged`` and ``fit_status`` (why it
+stopped, docs/calibration.md), ``rank``, ``history``.
 """
 
 from __future__ import annotations
@@ -181,7 +182,8 @@ def score_case(case: Case, dataset_path: str) -> dict:
     # per-point errors, for the report's workspace error maps (DIR/heldout/<case_id>.csv)
     write_heldout_csv(heldout_path(Path(dataset_path).parents[1], case.case_id), q_h, true_h,
                       predict(problem.model, res.params, q_h, f_h))
-    out.update({"calib_status": res.status, "iterations": res.iterations,
+    out.update({"calib_status": res.status, "converged": res.converged,
+                "fit_status": res.fit_status, "iterations": res.iterations,
                 "evaluations": res.evaluations, "rank": res.rank,
                 "n_unknowns": res.n_unknowns, "history": _downsample(res.history),
                 "calib_seconds": calib_seconds})
