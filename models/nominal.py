@@ -37,3 +37,32 @@ def joint_ranges(path: Path | str = PAPER_ARM) -> np.ndarray:
         np.radians(r["theta2_deg"]),
         np.radians(r["theta3_deg"]),
     ])
+
+
+#: the keys of an arm file's ``[tolerances]`` (one standard deviation each)
+TOLERANCE_KEYS = ("frame_angle_deg", "frame_length_mm", "joint_zero_deg", "column_zero_mm",
+                  "column_tilt_deg", "column_scale_ppm", "encoder_eccentricity_arcsec",
+                  "encoder_graduation_arcsec", "compliance_urad_per_n_m")
+
+
+def tolerances(arm: Path | str = PAPER_ARM) -> dict:
+    """The arm's ``[tolerances]`` {key: value in the key's unit} (one standard deviation:
+    how far an arm of this design departs from its nominal before calibration); ``arm``: an
+    arm data file or the name of one in ``models/data`` (a scenario's ``arm``)."""
+    from armcal.calib.errors import ArmcalError
+
+    path = Path(arm) if str(arm).endswith(".toml") else DATA / f"{arm}.toml"
+    t = _load(str(path)).get("tolerances")
+    if not isinstance(t, dict):
+        raise ArmcalError(f"{path}: no [tolerances] table (keys: {', '.join(TOLERANCE_KEYS)})")
+    out = {}
+    for k in TOLERANCE_KEYS:
+        v = t.get(k)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
+            raise ArmcalError(f"{path}: tolerances.{k}: expected a positive number, got {v!r}")
+        out[k] = float(v)
+    unknown = sorted(set(t) - set(TOLERANCE_KEYS))
+    if unknown:
+        raise ArmcalError(f"{path}: tolerances: unknown key(s) {unknown}; expected "
+                          f"{', '.join(TOLERANCE_KEYS)}")
+    return out

@@ -288,3 +288,56 @@ def test_candidate_rows_equal_the_problems_jacobian(kind):
         np.testing.assert_allclose(p.fixed, J[ns: ns + nl], rtol=1e-9, atol=1e-9)
     scale = np.abs(got).max()
     np.testing.assert_allclose(p.rows, got, rtol=0, atol=1e-9 * scale)
+
+
+def test_prior_is_the_nominal_arms_tolerance_not_the_scenarios_errors():
+    """The planner's prior comes from the arm's [tolerances] (models/data), whatever errors
+    the scenario injects; --prior-scale multiplies it (the design checks' 1/3 and 3)."""
+    from armcal.calib import get_model
+    from armcal.evaluation.design.criterion import prior_sd
+    from armcal.models.nominal import tolerances
+
+    t = tolerances("paper_arm")
+    m = get_model("rpy+:compliance,encoder2")
+    free = np.ones(m.n_params, bool)
+    sd = prior_sd(m, t, free)
+    assert sd[m.index("scale_0")] == pytest.approx(t["column_scale_ppm"] * 1e-3)
+    assert sd[m.index("dx_1")] == pytest.approx(t["frame_length_mm"])
+    assert sd[m.index("encoder.theta1.a1")] == pytest.approx(
+        np.radians(t["encoder_eccentricity_arcsec"] / 3600) * 1e3 / np.sqrt(2))
+    assert np.allclose(prior_sd(m, t, free, 3.0), 3.0 * sd)
+    a = setup(load_scenario("complete"), "rpy+", n_poses=8, n_directions=16)
+    b = setup(load_scenario("paper"), "rpy+", n_poses=8, n_directions=16)
+    assert np.array_equal(a.prior, b.prior)  # complete injects errors, paper does not
+    assert not np.allclose(a.prior[0], np.radians(0.03) * 1e3)  # not complete's 0.03 deg
+
+
+def test_tolerances_are_checked(tmp_path):
+    from armcal.models.nominal import tolerances
+
+    p = tmp_path / "arm.toml"
+    p.write_text("[tolerances]\nframe_angle_deg = -1\n")
+    with pytest.raises(ArmcalError, match="tolerances.frame_angle_deg: expected a positive"):
+        tolerances(p)
+    q = tmp_path / "arm2.toml"  # (arm files are read once per path)
+    q.write_text("[joint_ranges]\n")
+    with pytest.raises(ArmcalError, match="no \\[tolerances\\] table"):
+        tolerances(q)
+
+
+def test_plans_floor_is_the_suites_floor(paper_setup):
+    """assess() computes the floor with the suites' function and noise: the floor of a plan's
+    touches equals calib.analysis.floor.floor of the unweighted problem at the same joints."""
+    from armcal.calib.analysis.floor import floor
+    from armcal.calib.problem.residuals import Problem
+
+    labels, joints, arts = scenario_touches(paper_setup.scenario)
+    a = assess(paper_setup, labels, joints, arts)
+    sp = paper_setup.space
+    from armcal.calib.io.data import ProbeData
+
+    p = Problem(sp.model, ProbeData(labels, joints, "x"), arts, sp.nominal, sp.free)
+    fl = floor(p, p.initial(), paper_setup.workspace, "workspace", joint_sigma=sp.joint_sigma)
+    assert (a["floor_um"], a["floor_param_um"], a["floor_reading_um"]) == (
+        fl.total_um, fl.param_um, fl.reading_um)
+    assert a["reading_um"] == pytest.approx(fl.reading_um, rel=1e-12)

@@ -101,13 +101,14 @@ def term_columns(problem) -> tuple[np.ndarray, list]:
 
 def term_sizes(problem, cap: dict | None = None) -> dict:
     """{group: prior standard deviation [SI]} of the truth's term groups in
-    :func:`term_posterior`: a group fitted with a prior, its estimated tau; a held group
-    (estimate 0: the data did not show it), the largest tau the data cannot exclude
-    (``TermPriors.tau_upper``, the upper end of its profile-likelihood interval at the
-    holding threshold), at most ``cap`` {group: SI} (a documented prior range)."""
+    :func:`term_posterior`: for every group, shrunk or held, the largest tau the data cannot
+    exclude (``TermPriors.tau_upper``: the upper end of its profile-likelihood interval at
+    the holding threshold), at most ``cap`` {group: SI} (a documented prior range). A group
+    the estimator holds or shrinks because its estimate was small keeps the size the data
+    leave open."""
     pri = problem.priors
     cap = cap or {}
-    return {g: (t if t > 0 else min(pri.tau_upper.get(g, 0.0), cap.get(g, np.inf)))
+    return {g: max(min(pri.tau_upper.get(g, t), cap.get(g, np.inf)), 1e-30)
             for g, t in pri.tau.items()}
 
 

@@ -29,6 +29,9 @@ def add_parser(sub) -> None:
     p.add_argument("--length-sigma-um", type=float, default=0.1,
                    help="uncertainty of a calibrated length (ball bar, plate) [um]")
     p.add_argument("--name", help="name of the planned scenario")
+    p.add_argument("--prior-scale", type=float, default=1.0,
+                   help="scale the prior (the nominal arm's tolerances) by this factor "
+                        "(design checks: 0.333, 3; default 1)")
 
 
 def _check(args) -> None:
@@ -38,6 +41,8 @@ def _check(args) -> None:
         raise ArmcalError(f"--placements: expected 1..16, got {args.placements}")
     if args.poses < 8:
         raise ArmcalError(f"--poses: expected at least 8, got {args.poses}")
+    if not 0.01 <= args.prior_scale <= 100:
+        raise ArmcalError(f"--prior-scale: expected 0.01..100, got {args.prior_scale}")
     if not args.length_sigma_um > 0:
         raise ArmcalError(f"--length-sigma-um: expected > 0, got {args.length_sigma_um}")
     if not str(args.out).endswith(".toml"):
@@ -61,15 +66,16 @@ def cmd_plan(args) -> int:
                         criterion=args.criterion, placements=args.placements,
                         strategy=args.strategy, poses=args.poses, seed=args.seed,
                         length_sigma=args.length_sigma_um * 1e-6, name=args.name,
-                        command=command)
+                        command=command, prior_scale=args.prior_scale)
     f = result["figures"]
     own, new = f.get("scenario's own plan"), f["plan"]
     print(f"armcal plan: {new['n_touches']} touches on {new['placements']} placements for "
-          f"{args.model}: predicted error {new['criterion_um']:.3f} um (floor: parameters "
-          f"{new['floor_um']:.3f} um, held-out {new['heldout_um']:.3f} um)"
+          f"{args.model}: predicted error {new['criterion_um']:.3f} um (floor "
+          f"{new['floor_um']:.3f} um: parameters {new['floor_param_um']:.3f}, reading "
+          f"{new['floor_reading_um']:.3f}; held-out {new['heldout_um']:.3f} um)"
           + (f"; the scenario's own plan ({own['n_touches']} touches): "
-             f"{own['criterion_um']:.3f} um (floor: parameters {own['floor_um']:.3f} um)"
-             if own else "")
+             f"{own['criterion_um']:.3f} um (floor {own['floor_um']:.3f} um: parameters "
+             f"{own['floor_param_um']:.3f})" if own else "")
           + f"; {result['record']['candidate_touches']} candidate touches; "
           f"{result['record']['seconds']:.1f} s -> {args.out}", file=sys.stderr)
     return 0

@@ -8,6 +8,12 @@ score_case: same datasets, held-out set and calibration as ``armcal suite run``)
 without quantisation or read noise (the part of the held-out error that is the
 calibration's; the suites' readings add the floor's reading term). Mean, sd and the 95 %
 interval of the mean over the seeds; JSON lines.
+
+``python -m armcal.evaluation.design.check --prior MODEL N_SEEDS TOUCHES SCENARIO`` is the
+prior check (docs/design.md, "How wrong may the prior be"): plans of TOUCHES touches made with
+the prior (the nominal arm's tolerances) times 1/3, 1 and 3, and a random plan, each measured
+as above (the suites' held-out RMS over seeds 1..N_SEEDS, geometry-only arm) beside its
+predicted figures; the gain of each plan is the random plan's held-out RMS over its own.
 """
 
 from __future__ import annotations
@@ -76,9 +82,47 @@ def measure(sc_dict: dict, model: str, seeds, heldout: int = 300) -> dict:
     return out
 
 
+PRIOR_SCALES = (1 / 3, 1.0, 3.0)
+
+
+def prior_check(scenario: str, model: str, touches: int, seeds,
+                scales=PRIOR_SCALES) -> list[dict]:
+    """One row per plan (prior x each scale, then random): its scale, predicted figures
+    (criterion under the prior it was made with and under the nominal prior) and the suites'
+    measures over ``seeds`` (:func:`measure`, geometry-only arm), and ``gain`` = the random
+    plan's held-out RMS / this plan's."""
+    from armcal.scenarios.schema import load_scenario, merge, scenario_from_dict
+
+    from .output import assess, run_plan, scenario_touches
+    from .planner import setup
+
+    rows = []
+    base = setup(load_scenario(scenario), model)  # the nominal prior, for every plan
+    for scale, strategy in [(k, "optimal") for k in scales] + [(1.0, "random")]:
+        st = setup(load_scenario(scenario), model, prior_scale=scale)
+        plan = run_plan(st, touches, 1, strategy)
+        planned = scenario_from_dict(plan["scenario"], f"prior x{scale:g}")
+        labels, joints, arts = scenario_touches(planned)
+        nominal = assess(base, labels, joints, arts)
+        d = merge(planned.to_dict(), GEOMETRY_ONLY)
+        rows.append({"prior_scale": scale, "strategy": strategy,
+                     "criterion_own_prior_um": plan["figures"]["plan"]["criterion_um"],
+                     "criterion_nominal_prior_um": nominal["criterion_um"],
+                     "floor_um": nominal["floor_um"], **measure(d, model, seeds)})
+    random_h = rows[-1]["heldout_rms_um"]["mean"]
+    for r in rows:
+        r["gain"] = random_h / r["heldout_rms_um"]["mean"]
+    return rows
+
+
 def main(argv: list[str]) -> None:
     from armcal.scenarios.schema import load_scenario, merge
 
+    if argv and argv[0] == "--prior":
+        model, n, touches, scenario = argv[1], int(argv[2]), int(argv[3]), argv[4]
+        for row in prior_check(scenario, model, touches, range(1, n + 1)):
+            print(json.dumps(row), flush=True)
+        return
     geo = "--geometry-only" in argv
     argv = [a for a in argv if a != "--geometry-only"]
     model, seeds, paths = argv[0], range(1, int(argv[1]) + 1), argv[2:]

@@ -3,8 +3,9 @@
 Unknowns: the model's free parameters p (n, column units mrad / mm / 1e-3) and each placed
 artifact's nuisance unknowns (centres, seat points; mm). A touch adds its rows g (weighted by
 the reading noise, so unit variance) to the information ``F = P0 + sum g^T g``; ``P0`` is the
-prior: parameters ~ N(nominal, diag(prior_sd^2)) with ``prior_sd`` the scenario's error sizes
-(:func:`prior_sd`), nuisance ~ N(placed, (100 mm)^2). Sigma = F^-1 is the posterior covariance.
+prior: parameters ~ N(nominal, diag(prior_sd^2)) with ``prior_sd`` the nominal arm's
+tolerances (:func:`prior_sd`, ``models.nominal.tolerances``), nuisance ~ N(placed,
+(100 mm)^2). Sigma = F^-1 is the posterior covariance.
 
 Workspace: J_w (3W, n) the model's tip Jacobian at W random workspace configurations (the
 held-out sampler of the suites, :meth:`sim.TrueArm.random_joints`) with what the best rigid
@@ -27,9 +28,6 @@ import numpy as np
 from armcal.calib.analysis.floor import rigid_motion_basis
 
 PRIOR_NUISANCE_MM = 100.0
-#: error sizes when the scenario injects none: angle [deg], length [mm], ratio [ppm]
-DEFAULT_SIZES = {"angle_deg": 0.03, "zero_deg": 0.05, "length_mm": 0.1,
-                 "column_zero_mm": 0.05, "column_tilt_deg": 0.02, "column_scale_ppm": 100.0}
 
 
 def workspace_factor(model, nominal, free, joints, forces=None) -> np.ndarray:
@@ -45,51 +43,37 @@ def workspace_factor(model, nominal, free, joints, forces=None) -> np.ndarray:
     return U[:, keep] * np.sqrt(lam[keep])
 
 
-def reading_um(model, nominal, joints, joint_sigma_read) -> float:
-    """RMS tip error [um] the held-out readings themselves carry (random reading error
-    ``joint_sigma_read`` (4,) per joint, e.g. quantisation, propagated through dP/dq)."""
-    _, Jq = model.jacobian_joints(nominal, joints)
-    return float(np.sqrt(np.mean(np.sum((Jq * joint_sigma_read) ** 2, axis=(1, 2)))) * 1e6)
-
-
-def encoder_sd(encoder, key: str) -> float:
-    """Prior sd [mrad] of one harmonic component: amplitude (the scenario's, default 5" for
-    eccentricity and 1" for graduation) over sqrt 2 (random phase)."""
-    given = getattr(encoder, key, 0.0) if encoder is not None else 0.0
-    return float(np.radians((given or {"eccentricity_arcsec": 5.0}.get(key, 1.0)) / 3600)
-                 * 1e3 / np.sqrt(2))
-
-
-def prior_sd(model, errors, free, encoder=None) -> np.ndarray:
-    """(n_free,) prior standard deviation of each free parameter in column units: the
-    scenario's injected error sizes (``errors``: its [errors] section; normal: sd, uniform:
-    half-width / sqrt 3; a size of 0 or mode none/explicit: :data:`DEFAULT_SIZES`). Joint
-    zeros add to alpha_1..3 (RPY family) and the column zero to dz_0; column tilt and scale
-    are the rpy+/POE column terms; encoder harmonics from ``encoder`` (the [encoder]
-    section); other parameters by kind."""
-    sizes = {}
-    for k, v in DEFAULT_SIZES.items():
-        given = getattr(errors, k, 0.0) if errors.mode == "random" else 0.0
-        sizes[k] = given / (np.sqrt(3) if errors.distribution == "uniform" else 1) or v
-    ang, length = np.radians(sizes["angle_deg"]) * 1e3, sizes["length_mm"]
+def prior_sd(model, tolerances: dict, free, scale: float = 1.0) -> np.ndarray:
+    """(n_free,) prior standard deviation of each free parameter in column units, from the
+    nominal arm's tolerances (``models.nominal.tolerances``: one sd each), times ``scale``
+    (design checks: 1/3 and 3). Joint zeros add to alpha_1..3 (RPY family) and theta_1..3
+    (DH family) and the column zero to dz_0 / d_0; column tilt and scale are the rpy+/POE
+    column terms and an encoder term's ``encoder.d0.scale``; encoder harmonic components
+    (a_k, b_k) the eccentricity (k = 1) or graduation amplitude / sqrt 2 (random phase);
+    compliances their tolerance; other parameters by kind (angle, length)."""
+    t = tolerances
+    ang, length = np.radians(t["frame_angle_deg"]) * 1e3, t["frame_length_mm"]
     out = []
     for p in model.parameters:
         if p.name.startswith(("tilt_", "axis_a_0", "axis_b_0")):
-            sd = np.radians(sizes["column_tilt_deg"]) * 1e3
+            sd = np.radians(t["column_tilt_deg"]) * 1e3
         elif p.kind == "ratio":
-            sd = sizes["column_scale_ppm"] * 1e-3
+            sd = t["column_scale_ppm"] * 1e-3
         elif p.name in ("alpha_1", "alpha_2", "alpha_3", "theta_1", "theta_2", "theta_3"):
-            sd = np.hypot(ang, np.radians(sizes["zero_deg"]) * 1e3)
+            sd = np.hypot(ang, np.radians(t["joint_zero_deg"]) * 1e3)
         elif p.name in ("dz_0", "d_0"):
-            sd = np.hypot(length, sizes["column_zero_mm"])
+            sd = np.hypot(length, t["column_zero_mm"])
         elif p.kind in ("angle", "length"):
             sd = ang if p.kind == "angle" else length
         elif p.kind == "fine_angle":  # encoder harmonic components (a_k, b_k)
             first = p.name.endswith(("a1", "b1"))
-            sd = encoder_sd(encoder, "eccentricity_arcsec" if first else "graduation_arcsec")
-        else:  # other error terms: one column unit (their own typical size)
+            amp = t["encoder_eccentricity_arcsec" if first else "encoder_graduation_arcsec"]
+            sd = np.radians(amp / 3600) * 1e3 / np.sqrt(2)
+        elif p.kind == "compliance":
+            sd = t["compliance_urad_per_n_m"] * 1e-6 / p.column_scale
+        else:  # other error terms: one column unit of their kind
             sd = 1.0
-        out.append(sd)
+        out.append(scale * sd)
     return np.asarray(out)[free]
 
 

@@ -22,12 +22,13 @@ def touches_of(D: Design) -> tuple[np.ndarray, np.ndarray]:
 def assess(st: Setup, labels, joints, artifacts) -> dict:
     """Predicted figures of a touch plan (labels, nominal joints, calib ArtifactSet):
     ``criterion_um`` (sqrt of the I-criterion with the prior: predicted RMS aligned held-out
-    error due to the parameters), ``floor_um`` (the parameter term of the suites' floor:
-    Cramér–Rao, identifiable part only, unweighted fit with the RMS touch sigma, at the
-    design's workspace joints), ``reading_um`` (what the held-out readings' read noise and
-    quantisation add) and ``heldout_um`` (predicted held-out RMS = hypot(criterion,
-    reading))."""
-    from armcal.calib.analysis.identify import analyse
+    error due to the parameters), ``floor_um`` / ``floor_param_um`` / ``floor_reading_um``
+    (the suites' floor and its terms, :func:`calib.analysis.floor.floor`: the same function,
+    the unweighted fit the suites make, the readings' noise through it, at the design's
+    workspace joints -- the suites' held-out sampler), ``reading_um`` (its reading term: what
+    the held-out readings' read noise and quantisation add) and ``heldout_um`` (predicted
+    held-out RMS = hypot(criterion, reading))."""
+    from armcal.calib.analysis.floor import floor
     from armcal.calib.io.data import ProbeData
     from armcal.calib.problem.residuals import Problem
 
@@ -43,11 +44,10 @@ def assess(st: Setup, labels, joints, artifacts) -> dict:
     F[n:, n:] += np.eye(F.shape[0] - n) * 100.0**-2
     K = st.L.T @ np.linalg.inv(F)[:n, :n] @ st.L
     crit = float(np.sqrt(np.trace(K)) * 1e6)
-    u = Problem(sp.model, data, artifacts, sp.nominal, sp.free)
-    sig = u.residual_sigma(sp.joint_sigma, 1e-6)[: len(u.sphere_rows)]
-    sigma = float(np.sqrt(np.mean(sig**2))) if len(sig) else 1e-6
-    floor = analyse(u, touch_sigma=sigma, eval_joints=st.workspace).floor_um
-    return {"criterion_um": crit, "floor_um": floor, "reading_um": st.reading_um,
+    u = Problem(sp.model, data, artifacts, sp.nominal, sp.free)  # fitted as the suites do
+    fl = floor(u, u.initial(), st.workspace, "workspace", joint_sigma=sp.joint_sigma)
+    return {"criterion_um": crit, "floor_um": fl.total_um, "floor_param_um": fl.param_um,
+            "floor_reading_um": fl.reading_um, "reading_um": st.reading_um,
             "heldout_um": float(np.hypot(crit, st.reading_um)), "n_touches": len(labels)}
 
 
@@ -156,7 +156,7 @@ def _figures(st: Setup, P: Plan) -> dict:
 def write_plan(scenario_path, touches: int, model: str, out, *, criterion: str = "i",
                placements: int = 1, strategy: str = "optimal", poses: int = 160,
                seed: int = 0, length_sigma: float = 1e-7, name: str | None = None,
-               command: str = "") -> dict:
+               command: str = "", prior_scale: float = 1.0) -> dict:
     """Plan ``scenario_path`` and write ``out`` (a scenario TOML) with its operator's sheet
     (``.md``, ``.png``) and figures (``.json``) beside it; every touch is simulated on the
     nominal arm before anything is written. Returns the figures and the run record."""
@@ -171,7 +171,7 @@ def write_plan(scenario_path, touches: int, model: str, out, *, criterion: str =
     from .sheet import picture, sheet
 
     st = setup(load_scenario(scenario_path), model, criterion, n_poses=poses, seed=seed,
-               length_sigma=length_sigma)
+               length_sigma=length_sigma, prior_scale=prior_scale)
     result = run_plan(st, touches, placements, strategy, plan, name)
     out = Path(out)
     planned = scenario_from_dict(result["scenario"], str(out))

@@ -31,11 +31,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from armcal.calib.analysis.floor import reading_term
 from armcal.calib.errors import ArmcalError
 from armcal.models.artifacts import Obstacles
 from armcal.models.nominal import nominal_parameters
 
-from .criterion import Design, prior_sd, reading_um, workspace_factor
+from .criterion import Design, prior_sd, workspace_factor
 from .space import Placement, Space, clearance, merge_obstacles, poses
 
 ORDER = {"ball_bar": 0, "ball_plate": 0, "sphere": 1, "cone": 2}
@@ -59,7 +60,7 @@ class Setup:
     criterion: str = "i"
     n_poses: int = 160
     seed: int = 0
-    reading_um: float = 0.0
+    reading_um: float = 0.0  # the floor's reading term at the workspace joints [um]
     pools: dict = field(default_factory=dict)
 
     def design(self) -> Design:
@@ -68,9 +69,11 @@ class Setup:
 
 def setup(scenario, model_spec: str, criterion: str = "i", n_workspace: int = 300,
           n_poses: int = 160, seed: int = 0, n_directions: int = 64,
-          n_heights: int = 7, length_sigma: float = 1e-7) -> Setup:
-    """Everything the designer needs, from the scenario's nominal arm and encoders."""
+          n_heights: int = 7, length_sigma: float = 1e-7, prior_scale: float = 1.0) -> Setup:
+    """Everything the designer needs, from the scenario's nominal arm and encoders; the
+    prior is the nominal arm's tolerances times ``prior_scale``."""
     from armcal.evaluation.scoring.heldout import reading_sigma_of
+    from armcal.models.nominal import tolerances
     from armcal.sim import TrueArm, build_world
 
     sc = scenario.replace({"errors": {"mode": "none"}, "compliance": {"enabled": False}})
@@ -92,9 +95,9 @@ def setup(scenario, model_spec: str, criterion: str = "i", n_workspace: int = 30
         u = rng.standard_normal((n_workspace, 3))
         forces = scenario.probe.force_n * u / np.linalg.norm(u, axis=1)[:, None]
     return Setup(scenario, model, space, workspace_factor(model, x0, free, ws, forces),
-                 prior_sd(model, scenario.errors, free, scenario.encoder), ws, criterion,
+                 prior_sd(model, tolerances(scenario.arm), free, prior_scale), ws, criterion,
                  n_poses, seed,
-                 reading_um(model, x0, ws, js))
+                 reading_term(model, x0, ws, js) * 1e6)
 
 
 def model_and_nominal(spec: str, scenario):

@@ -76,14 +76,15 @@ def picture(scenario, arm, table_z: float) -> bytes:
 
 
 def _figures_table(figures: dict) -> list[str]:
-    head = ("| plan | touches | placements | predicted error, parameters [µm] | floor: "
-            "parameters [µm] | predicted held-out [µm] |")
+    head = ("| plan | touches | placements | predicted error, parameters [µm] | floor "
+            "(parameters, reading) [µm] | predicted held-out [µm] |")
     lines = [head, "|---|---|---|---|---|---|"]
     for name, f in figures.items():
         if f is None:
             lines.append(f"| {name} | – | – | – | – | – |")
             continue
-        floor = "–" if f.get("floor_um") is None else f"{f['floor_um']:.3f}"
+        floor = ("–" if f.get("floor_um") is None else f"{f['floor_um']:.3f} "
+                 f"({f['floor_param_um']:.3f}, {f['floor_reading_um']:.3f})")
         lines.append(f"| {name} | {f['n_touches']} | {f.get('placements', '–')} | "
                      f"{f['criterion_um']:.3f} | {floor} | {f['heldout_um']:.3f} |")
     return lines
@@ -147,10 +148,12 @@ def sheet(scenario, figures: dict, record: dict, command: str, png_name: str,
            "## Predicted figures", "",
            "From nominal information only (no simulation): *predicted error, parameters* is "
            "the design criterion (RMS aligned workspace error due to the parameter estimate; "
-           "directions a plan leaves unidentified count at the scenario's error size); "
-           "*floor: parameters* is the parameter term of the suites' floor (Cramér–Rao, "
-           "identifiable part only, docs/calibration.md); *predicted held-out* adds the "
-           "held-out readings' own read noise and quantisation (the floor's reading term).",
+           "directions a plan leaves unidentified count at the nominal arm's tolerance); "
+           "*floor* is the suites' floor of this plan (the same function: the unweighted fit, "
+           "the readings' noise through it, at the suites' workspace sampler; "
+           "docs/calibration.md) with its parameter and reading terms; *predicted held-out* "
+           "adds the held-out readings' own read noise and quantisation (the floor's reading "
+           "term) to the predicted error.",
            ""]
     out += _figures_table(figures)
     out += ["", f"Candidate set: {record['candidate_touches']} candidate touches over "

@@ -50,7 +50,7 @@ from armcal.calib.solvers.calibrators import calibrate
 from armcal.evaluation.reports.pictures import heldout_path, write_heldout_csv
 from armcal.evaluation.runs.suite import Case, method_options
 from armcal.evaluation.scoring.heldout import reading_sigma_of
-from armcal.evaluation.scoring.terms import case_nominal, extra_metrics, predict
+from armcal.evaluation.scoring.terms import case_nominal, extra_metrics, predict, term_caps
 
 
 def prepare_dataset(scenario: dict, seed: int, base: str, heldout: int = 300,
@@ -141,7 +141,8 @@ def _floor_metrics(problem: Problem, u: np.ndarray, scenario: dict, q_h, f_h,
         return {}
     # the simulated artifacts are exact: calibrated lengths carry no error
     cov = param_covariance(problem, u, js, length_sigma=0.0)
-    fl = floor(problem, u, q_h, "heldout", joint_sigma=js, cov=cov, forces=f_h)
+    caps = term_caps(scenario, getattr(problem.model, "harmonics", 0))
+    fl = floor(problem, u, q_h, "heldout", joint_sigma=js, cov=cov, forces=f_h, term_cap=caps)
     out = {"floor_um": fl.total_um, "floor_param_um": fl.param_um,
            "floor_reading_um": fl.reading_um,
            "floor_ratio": heldout_rms_um / fl.total_um if fl.total_um > 0 else None,

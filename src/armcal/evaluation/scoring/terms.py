@@ -65,6 +65,23 @@ def case_nominal(spec: str, scenario: dict):
     return nominal_for_spec(spec, loads, scenario.get("arm", "paper_arm"))
 
 
+def term_caps(scenario: dict, harmonics: int) -> dict:
+    """{term group: SI} the documented prior range of each term group of the calibration
+    (``models.nominal.tolerances`` of the scenario's arm, one sd): a harmonic coefficient
+    the eccentricity (k = 1) or graduation amplitude / sqrt 2, the column scale, a
+    compliance -- the most the floor gives a group the data leave open
+    (docs/calibration.md, "The floor")."""
+    from armcal.models.nominal import tolerances
+
+    t = tolerances(scenario.get("arm", "paper_arm"))
+    caps = {"encoder.scale": t["column_scale_ppm"] * 1e-6,
+            "compliance": t["compliance_urad_per_n_m"] * 1e-6}
+    for k in range(1, harmonics + 1):
+        amp = t["encoder_eccentricity_arcsec" if k == 1 else "encoder_graduation_arcsec"]
+        caps[f"encoder.harmonic{k}"] = amp * ARCSEC / np.sqrt(2)
+    return caps
+
+
 def _rms(e) -> float:
     return float(np.sqrt(np.mean(np.asarray(e) ** 2)) * 1e6)
 
