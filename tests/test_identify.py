@@ -75,3 +75,27 @@ def test_floor_scales_with_noise_and_touches():
     b = analyse(p1, touch_sigma=2e-6).floor_um
     assert b == pytest.approx(2 * a, rel=1e-9)
     assert a < analyse(_problem(2), touch_sigma=1e-6).floor_um
+
+
+def test_calibrate_and_identify_report_one_rank(tmp_path, capsys):
+    """One rank for one file (issue 19): calibrate's rank is identify's, for a geometric
+    model and for one with error terms (whose fit adds prior rows and holds groups)."""
+    import json
+
+    from armcal.cli import main
+    from armcal.scenarios.schema import load_scenario
+    from armcal.sim import simulate_scenario, write_dataset
+
+    sc = load_scenario("complete")
+    mcap = tmp_path / "c.mcap"
+    write_dataset(str(mcap), simulate_scenario(sc, 3, workers=1))
+    for spec in ("rpy+", "rpy+:compliance,encoder2"):
+        cal = tmp_path / "cal.json"
+        assert main(["calibrate", str(mcap), "--model", spec, "--out", str(cal),
+                     "--quiet"]) == 0
+        capsys.readouterr()
+        assert main(["identify", str(mcap), "--model", spec, "--json"]) == 0
+        ident = json.loads(capsys.readouterr().out)
+        fit = json.loads(cal.read_text())["fit"]
+        assert (fit["rank"], fit["n_unknowns"]) == (ident["rank"], ident["n_unknowns"]), spec
+        cal.unlink()

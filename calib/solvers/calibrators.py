@@ -9,6 +9,7 @@ mask, record a history per iteration/generation and finish through
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from types import MappingProxyType
 
 import numpy as np
@@ -49,8 +50,11 @@ def calibrate(problem: Problem, method: str = "lm", u0=None, *, seed: int | None
     if method in GLOBAL_METHODS and problem.model.terms:
         raise ArmcalError(f"{method}: the population methods calibrate geometric models only; "
                           f"model {problem.model.name} has error terms: use lm or {method}+lm")
-    check_informative(problem, u0)
-    return fn(problem, u0, seed=seed, callback=callback, **options)
+    rank = check_informative(problem, u0)
+    res = fn(problem, u0, seed=seed, callback=callback, **options)
+    # one rank: the data's at the start, the rank rule of calib.linalg.subspace -- what
+    # `armcal identify` reports for the same touches (the covariance keeps its own subspace)
+    return replace(res, rank=rank) if rank >= 0 else res
 
 
 def check_informative(problem: Problem, u0=None) -> int:

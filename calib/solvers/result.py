@@ -45,7 +45,9 @@ class CalibrationResult:
     residuals: (m,) unweighted residuals [m] at the solution (touch order of the Problem);
     covariance: (P, P) covariance of the parameters on the identifiable subspace (zeros for
     fixed parameters and unidentifiable directions), None where not meaningful;
-    rank / n_unknowns: of the column-scaled Jacobian at the solution.
+    rank / n_unknowns: of the column-scaled Jacobian (the rank rule); ``calibrate`` reports
+    the data's rank at the start, the rank ``armcal identify`` reports for the same touches
+    (``finish`` leaves the rank at the solution, whose subspace the covariance uses).
     """
 
     method: str

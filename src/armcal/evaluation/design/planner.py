@@ -31,7 +31,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from armcal.calib.analysis.floor import reading_term
+from armcal.calib.analysis.floor import (
+    WORKSPACE_POINTS,
+    WORKSPACE_SEED,
+    reading_term,
+    workspace_joints,
+)
 from armcal.calib.errors import ArmcalError
 from armcal.models.artifacts import Obstacles
 from armcal.models.nominal import nominal_parameters
@@ -67,14 +72,14 @@ class Setup:
         return Design(self.L, np.diag(self.prior**-2.0), self.criterion)
 
 
-def setup(scenario, model_spec: str, criterion: str = "i", n_workspace: int = 300,
+def setup(scenario, model_spec: str, criterion: str = "i", n_workspace: int = WORKSPACE_POINTS,
           n_poses: int = 160, seed: int = 0, n_directions: int = 64,
           n_heights: int = 7, length_sigma: float = 1e-7, prior_scale: float = 1.0) -> Setup:
     """Everything the designer needs, from the scenario's nominal arm and encoders; the
     prior is the nominal arm's tolerances times ``prior_scale``."""
     from armcal.evaluation.scoring.heldout import reading_sigma_of
     from armcal.models.nominal import tolerances
-    from armcal.sim import TrueArm, build_world
+    from armcal.sim import build_world
 
     sc = scenario.replace({"errors": {"mode": "none"}, "compliance": {"enabled": False}})
     world = build_world(sc, seed)
@@ -88,8 +93,10 @@ def setup(scenario, model_spec: str, criterion: str = "i", n_workspace: int = 30
     space = Space(world.nominal_arm(), search, np.radians(scenario.probe.max_shank_angle_deg),
                   world.probe.ball_radius, pl.table_z_mm * 1e-3, model, x0, free, js,
                   length_sigma, n_directions, n_heights, scenario.probe.force_n)
+    # the evaluation set of `armcal identify --floor-at workspace` (the one sampler, seed 0)
+    ws = workspace_joints(world.arm.joint_ranges, n_workspace,
+                          np.random.default_rng(WORKSPACE_SEED))
     rng = np.random.default_rng(np.random.SeedSequence(0, spawn_key=(78,)))  # not --seed
-    ws = TrueArm(world).random_joints(n_workspace, rng)
     forces = None
     if getattr(model, "compliance", False):  # held-out points carry the trigger force
         u = rng.standard_normal((n_workspace, 3))
