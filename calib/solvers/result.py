@@ -70,6 +70,8 @@ class CalibrationResult:
     seconds: float = 0.0
     extra: dict = field(default_factory=dict)
     fit_status: str = "failed"
+    #: {instrument label: (R (3, 3), t (3,) [m])}: registrations of external measurements
+    registrations: dict = field(default_factory=dict)
 
     @property
     def rms_um(self) -> float:
@@ -134,7 +136,15 @@ def finish(problem: Problem, u: np.ndarray, *, method: str, status: str, message
         seconds=time.perf_counter() - started,
         extra=extra or {},
         fit_status=fit_status,
+        registrations=_registrations(problem, u),
     )
+
+
+def _registrations(problem: Problem, u: np.ndarray) -> dict:
+    if not problem.external_labels:
+        return {}
+    R, t = problem.registration_transforms(u)
+    return {lab: (R[k], t[k]) for k, lab in enumerate(problem.external_labels)}
 
 
 def objective(problem: Problem, u: np.ndarray) -> float:

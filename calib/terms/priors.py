@@ -29,13 +29,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import brentq, minimize, minimize_scalar
 
 from ..units import ARCSEC
 
 #: unit in which each kind's prior standard deviation is optimised and reported
 UNIT = {"fine_angle": (ARCSEC, "arcsec"), "ratio": (1e-6, "ppm"),
-        "compliance": (1e-6, "urad_per_n_m")}
+        "compliance": (1e-6, "urad_per_n_m"), "deflection": (1e-6, "urad")}
 #: likelihood-ratio threshold (5 % for a variance on the boundary of its range)
 LR_THRESHOLD = 2.71
 TAU_RANGE = (1e-4, 1e5)  # in the unit of the group
@@ -44,12 +43,13 @@ START_TAUS = (0.3, 3.0, 30.0)  # starting values of the optimisation, in the uni
 
 def term_group(name: str) -> str | None:
     """Prior group of a parameter name; None for geometric parameters."""
-    if name.startswith("encoder.theta"):
-        return f"encoder.harmonic{name.rsplit('.', 1)[1][1:]}"
-    if name.startswith("encoder.d0"):
-        return "encoder.scale"
+    if name.startswith("encoder."):
+        last = name.rsplit(".", 1)[1]
+        return "encoder.scale" if last == "scale" else f"encoder.harmonic{last[1:]}"
     if name.startswith("compliance."):
         return "compliance"
+    if name.startswith("elastic."):
+        return "elastic"
     return None
 
 
@@ -155,6 +155,8 @@ def _linearised(problem, u):
 
 def _profile_sigma(nll, p, held, bounds) -> float:
     """min over log s2 of nll(p, held), the taus as in p."""
+    from scipy.optimize import minimize  # imported on use: `armcal calibrate` starts faster
+
     def sub(q):
         v, gr = nll(np.concatenate([q, p[1:]]), held)
         return v, gr[:1]
@@ -166,6 +168,8 @@ def _tau_upper(nll, best, k, held, bounds) -> float:
     """The largest tau of group k (in its unit) that the data cannot exclude: the upper end
     of ``{t: 2 (l(t) - min l) <= LR_THRESHOLD}`` with l(t) the likelihood profiled over sigma,
     the other groups at ``best`` (held ones held)."""
+    from scipy.optimize import brentq, minimize_scalar
+
     others = [h for h in held if h != k]
 
     def profile(log_t):
@@ -193,6 +197,8 @@ def _tau_upper(nll, best, k, held, bounds) -> float:
 def estimate_priors(problem, u) -> TermPriors | None:
     """Priors of the free term parameters of ``problem`` from its residuals at ``u`` (the
     geometric fit, terms at nominal). None when the problem has no free term parameter."""
+    from scipy.optimize import minimize
+
     lin = _linearised(problem, u)
     if lin is None:
         return None
@@ -220,6 +226,8 @@ def estimate_priors(problem, u) -> TermPriors | None:
 
 def _refit(nll, best, held, bounds) -> np.ndarray:
     """``best`` with sigma and the taus of the groups not ``held`` re-estimated."""
+    from scipy.optimize import minimize
+
     free = [k for k in range(len(best) - 1) if k not in held]
     sel = np.concatenate([[0], 1 + np.array(free, dtype=int)])
 
