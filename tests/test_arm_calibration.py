@@ -314,7 +314,7 @@ def test_encoder_harmonics_of_any_order_on_every_revolute_joint(panda):
     with pytest.raises(ArmcalError, match="valid terms"):
         get_model("rpy:encoder0", panda)
     with pytest.raises(ArmcalError, match="valid terms"):
-        get_model("rpy:encoder12")  # the 1P3R arm keeps K = 1..8
+        get_model("rpy:encoder65")  # the 1P3R arm: K = 1..64, the scenario schema's
 
 
 def test_probe_csv_with_sigma_and_external_measurements_round_trips(tmp_path, panda):
