@@ -238,14 +238,9 @@ class Problem:
         d = tips[self.sphere_rows] - centres[self.sphere_of_row]
         forces[self.sphere_rows] = d / np.linalg.norm(d, axis=1)[:, None]
         if len(self.point_rows):
-            from ..terms.compliance import joint_ops
+            from ..terms.compliance import stylus_directions
 
-            base = self.model.base
-            ops = joint_ops(base.chain)
-            _, o, P = base.chain.poses_after(params[: base.n_params], self.data.joints,
-                                             ops[-1:])
-            stylus = o[0] - P  # from the probe centre up the last link
-            stylus /= np.linalg.norm(stylus, axis=1)[:, None]
+            stylus = stylus_directions(self.model.base, params, self.data.joints)
             for k in range(len(self.point_labels)):
                 rows = self.point_rows[self.point_of_row == k]
                 axis = stylus[rows].mean(0)

@@ -75,6 +75,17 @@ def joint_ops(chain: Chain) -> list[int]:
             for j in range(chain.n_joints)]
 
 
+def stylus_directions(base, params: np.ndarray, joints: np.ndarray) -> np.ndarray:
+    """(N, 3) unit vectors from the probe centre up the last link of the geometric model
+    ``base`` at ``params`` (its own parameters) and ``joints`` (N, J): the direction of the
+    reaction on the probe when a surface is touched along the stylus."""
+    ops = joint_ops(base.chain)
+    _, o, P = base.chain.poses_after(np.asarray(params, float)[: base.n_params], joints,
+                                     ops[-1:])
+    stylus = o[0] - P
+    return stylus / np.linalg.norm(stylus, axis=1)[:, None]
+
+
 def _normal(axis: np.ndarray, u: np.ndarray) -> np.ndarray:
     n = axis - (axis @ u) * u
     if np.linalg.norm(n) < 0.1:  # link (nearly) along its joint axis: any normal will do

@@ -15,9 +15,12 @@ writes, atomically, next to each other:
 
 Per case, :func:`score_case` calibrates the dataset and reports (µm unless named otherwise):
 ``train_rms_um`` (the paper's f), ``heldout_rms_um`` / ``heldout_max_um`` (3D error after the
-best rigid alignment), ``uncalibrated_rms_um`` (the nominal model, same measure),
-``floor_um`` = hypot(``floor_param_um``, ``floor_reading_um``) (the floor,
-``docs/calibration.md``) and ``floor_ratio``, ``floor_share_scale`` / ``floor_share_tilt``
+best rigid alignment; a compliance model predicts with the force a user knows, the trigger
+force along the stylus), ``heldout_true_force_rms_um`` (the same with the true force vector),
+``uncalibrated_rms_um`` (the nominal model, same measure), ``floor_um`` (the floor,
+``docs/calibration.md``: the root sum of squares of ``floor_param_um``, ``floor_bias_um`` and
+``floor_reading_um``; its predicted 5 % / 95 % points ``floor_p05_um`` / ``floor_p95_um``) and
+``floor_ratio``, ``floor_share_scale`` / ``floor_share_tilt``
 (share of the parameter term due to the column's scale / tilt directions), ``param_error_id``
 (RPY/rpy+ with exact truth: norm of the parameter error projected on the identifiable
 subspace, column units mrad and mm), ISO figures ``iso_*``, and the calibrator's
@@ -49,7 +52,7 @@ from armcal.calib.problem.residuals import Problem
 from armcal.calib.solvers.calibrators import calibrate
 from armcal.evaluation.reports.pictures import heldout_path, write_heldout_csv
 from armcal.evaluation.runs.suite import Case, method_options
-from armcal.evaluation.scoring.heldout import reading_sigma_of
+from armcal.evaluation.scoring.heldout import reading_sigma_of, user_forces
 from armcal.evaluation.scoring.terms import case_nominal, extra_metrics, predict, term_caps
 
 
@@ -120,14 +123,20 @@ def _case_problem(case: Case, ds, dataset_path: str) -> Problem:
     return Problem(model, data, arts, x0, free)
 
 
-def _heldout_metrics(problem: Problem, params: np.ndarray, q_h, true_h, f_h) -> dict:
+def _heldout_metrics(problem: Problem, params: np.ndarray, q_h, true_h, f_h,
+                     f_user) -> dict:
     """Held-out error of the calibrated and of the nominal model [um] at joints q_h (N, 4)
-    whose true probe centres under the probe forces f_h (N, 3) [N] are true_h (N, 3) [m]."""
+    whose true probe centres under the probe forces f_h (N, 3) [N] are true_h (N, 3) [m]:
+    ``heldout_*`` predicted with the forces a user knows (``f_user``,
+    :func:`armcal.evaluation.scoring.heldout.user_forces`), ``heldout_true_force_rms_um``
+    with the true ones (the same for models without a compliance term)."""
     model = problem.model
-    err = aligned_errors(predict(model, params, q_h, f_h), true_h)
-    err0 = aligned_errors(predict(model, problem.nominal, q_h, f_h), true_h)
+    err = aligned_errors(predict(model, params, q_h, f_user), true_h)
+    err_t = aligned_errors(predict(model, params, q_h, f_h), true_h)
+    err0 = aligned_errors(predict(model, problem.nominal, q_h, f_user), true_h)
     return {"heldout_rms_um": float(np.sqrt(np.mean(err**2)) * 1e6),
             "heldout_max_um": float(err.max() * 1e6),
+            "heldout_true_force_rms_um": float(np.sqrt(np.mean(err_t**2)) * 1e6),
             "uncalibrated_rms_um": float(np.sqrt(np.mean(err0**2)) * 1e6)}
 
 
@@ -179,16 +188,17 @@ def score_case(case: Case, dataset_path: str) -> dict:
     calib_seconds = time.perf_counter() - t
     out = {"n_touches": len(ds), "train_rms_um": res.rms_um}
     q_h, true_h, f_h = read_joints_csv(base + ".heldout.csv", true_tips=True, forces=True)
-    out.update(_heldout_metrics(problem, res.params, q_h, true_h, f_h))
+    f_user = user_forces(problem.model, res.params, q_h, ds.scenario)
+    out.update(_heldout_metrics(problem, res.params, q_h, true_h, f_h, f_user))
     # per-point errors, for the report's workspace error maps (DIR/heldout/<case_id>.csv)
     write_heldout_csv(heldout_path(Path(dataset_path).parents[1], case.case_id), q_h, true_h,
-                      predict(problem.model, res.params, q_h, f_h))
+                      predict(problem.model, res.params, q_h, f_user))
     out.update({"calib_status": res.status, "converged": res.converged,
                 "fit_status": res.fit_status, "iterations": res.iterations,
                 "evaluations": res.evaluations, "rank": res.rank,
                 "n_unknowns": res.n_unknowns, "history": _downsample(res.history),
                 "calib_seconds": calib_seconds})
-    out.update(_floor_metrics(problem, res.u, ds.scenario, q_h, f_h, out["heldout_rms_um"]))
+    out.update(_floor_metrics(problem, res.u, ds.scenario, q_h, f_user, out["heldout_rms_um"]))
     truth = _true_params(problem.model.name, ds.truth, dataset_path)
     if truth is not None:
         out["param_error_id"] = param_error_id(problem, res.u, res.params - truth)

@@ -10,6 +10,9 @@ Per point (``docs/suites.md``, "Held-out set"):
   roughly against the stylus), stream ``(seed, 79)``; the force on the probe is
   ``probe.force_n`` along it (the scenario's trigger force; zero force: gravity only);
 - truth: the probe centre of the true arm in static equilibrium under gravity and that load;
+- scoring: a compliance model predicts each point with the force a user knows
+  (:func:`user_forces`: the nominal trigger force along the stylus), ``heldout_rms_um``; with
+  the true force, ``heldout_true_force_rms_um``;
 - readings: the scenario's encoders (systematic errors, read noise and quantisation), stream
   ``(seed, 80)``: the random part is the floor's reading term.
 """
@@ -51,6 +54,20 @@ def heldout_set(world, n: int):
     forces = world.force * probing_normals(-u, cap, stream(world.seed, 79))
     readings = world.encoders.read(q_true, stream(world.seed, 80))
     return readings, arm.tip(q_true, forces), forces
+
+
+def user_forces(model, params: np.ndarray, joints: np.ndarray, scenario: dict):
+    """(N, 3) [N] the probe force a user knows at each held-out point: the scenario's
+    nominal trigger force ``probe.force_n`` along the stylus of the calibrated geometry at
+    the readings ``joints`` (a hard probe has no force sensor, and the touched surface's
+    normal is not known; the true normal lies within ``probe.max_shank_angle_deg`` of it).
+    None for a model without a compliance term (it does not see the load)."""
+    if not getattr(model, "compliance", False):
+        return None
+    from armcal.calib.terms.compliance import stylus_directions
+
+    force = float(scenario.get("probe", {}).get("force_n", 0.0))
+    return force * stylus_directions(model.base, params, np.asarray(joints, float))
 
 
 def write_heldout(path: str, world, n: int) -> None:
