@@ -56,3 +56,46 @@ def test_report_shows_floor_terms_yardstick_warnings_and_iso(tmp_path):
     assert "closest test touch to a calibration artifact's probe-centre sphere was 94.9 mm" \
         in text
     assert "docs/calibration.md, 'The floor'" in text and "1 is the best possible" not in text
+
+
+def _with(recs, model, **fields):
+    return [dict(r, **fields) if r["model"] == model else r for r in recs]
+
+
+def test_identifiability_sentences_follow_the_quantities():
+    """The weak-direction warning says "a ball bar fixes it" only for data without a
+    calibrated length, "what these data allow" only when the held-out error is at its floor,
+    and "error the model does not represent" (naming the best model on the same data) when
+    the pooled ratio's interval lies above 1 (issue 19: complete has a ball bar and rpy+'s
+    error there is model error)."""
+    recs = _with(_records(), "rpy+", n_lengths=0)
+    line = weak_warnings(recs)[0]
+    assert "no calibrated length; a ball bar or ball plate fixes" in line
+    assert "is what these data allow this estimator" in line and "model does not" not in line
+    recs = [dict(r, heldout_rms_um=30.0 + r["seed"]) if r["model"] == "rpy+" else r
+            for r in _with(_records(), "rpy+", n_lengths=1)]
+    line = weak_warnings(recs)[0]
+    assert "even with the 1 calibrated length(s) in these data" in line
+    assert "fixes" not in line and "what these data allow" not in line
+    assert "error the model does not represent" in line and "rpy reaches" in line
+    line = weak_warnings(_records())[0]  # n_lengths unknown: nothing said about lengths
+    assert "calibrated length" not in line and "fixes" not in line
+
+
+def test_unconverged_fits_are_flagged_everywhere(tmp_path):
+    """A model/method whose fits did not converge is flagged in the header line, the summary
+    and yardstick rows and its plot labels; converged ones are not."""
+    recs = _with(_records(), "mdh", converged=False, fit_status="iteration_cap")
+    recs = _with(recs, "rpy", converged=True, fit_status="converged_ftol")
+    with open(tmp_path / "results.jsonl", "w") as f:
+        for r in recs:
+            f.write(json.dumps(r) + "\n")
+    text = write_report(tmp_path).read_text()
+    assert "24 ok, 0 failed. ⚠ 8 of the 24 ok cases did not converge — mdh/lm 8/8 not " \
+           "converged (iteration_cap)" in text
+    assert text.count("⚠ 8/8 not converged (iteration_cap)") == 2  # summary, yardstick
+    from armcal.evaluation.reports.report import _label
+
+    assert _label("mdh/lm", [r for r in recs if r["model"] == "mdh"]).endswith(
+        "(⚠ 8/8 not converged)")
+    assert _label("rpy/lm", [r for r in recs if r["model"] == "rpy"]) == "rpy/lm"

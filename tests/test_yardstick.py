@@ -53,3 +53,31 @@ def test_spat_tells_dh_from_rpy(tmp_path):
     assert rpy["iso_clearance_mm"] >= 50.0
     assert rpy["iso_articulation_gap_deg"] > 1.0
     assert np.isfinite(rpy["iso_euni_um"]) and np.isfinite(rpy["iso_ldia_um"])
+
+
+TERM_SEEDS = 40
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", ["complete", "complete-rich"])
+def test_term_model_held_out_over_floor(tmp_path, variant):
+    """The floor of the estimator actually used (empirical-Bayes term priors, held groups
+    at the size the data cannot exclude; docs/calibration.md) on the simulator, 40 seeds of
+    rpy+:compliance,encoder4: the pooled held-out / floor lies in [0.85, 1.18], and at most
+    10 % of the seeds lie above their own predicted 95th percentile."""
+    from armcal.scenarios.schema import SCENARIO_DIR
+
+    d = {"name": "yardstick-terms", "base": str(SCENARIO_DIR / f"{variant}.toml"),
+         "seeds": list(range(7000, 7000 + TERM_SEEDS)),
+         "models": ["rpy+:compliance,encoder4"], "methods": ["lm"],
+         "calibrate": {"max_iterations": 200}, "score": {"heldout": 300, "iso": False}}
+    recs = []
+    for c in suite_from_dict(d, "test").cases:
+        base = str(tmp_path / c.dataset_key)
+        prepare_dataset(c.scenario, c.seed, base, c.score["heldout"], False)
+        recs.append(score_case(c, base + ".mcap"))
+    ratio, lo, hi, n = pooled_ratio(recs)
+    assert n == TERM_SEEDS and 0.85 <= ratio <= 1.18, (ratio, lo, hi)
+    above = np.mean([m["heldout_rms_um"] > m["floor_p95_um"] for m in recs])
+    assert above <= 0.10, above
+    assert all(m["floor_bias_um"] > 0 for m in recs)

@@ -41,6 +41,30 @@ TABLE = (
 WEAK = {"scale": "column scale", "tilt": "column tilt"}
 #: a weak direction is flagged when it carries at least this share of the parameter floor
 WEAK_SHARE = 0.5
+def unconverged(recs) -> str:
+    """'k/n not converged (iteration_cap)' for records whose fit did not converge (result
+    field ``converged``, docs/calibration.md 'Why a fit stopped'); '' when all did."""
+    bad = [r for r in recs if r.get("converged") is False]
+    if not bad:
+        return ""
+    why = ", ".join(sorted({str(r.get("fit_status")) for r in bad}))
+    return f"{len(bad)}/{len(recs)} not converged ({why})"
+
+
+def convergence_line(records) -> str:
+    """The ok cases whose fit did not converge, per model/method ('' when none)."""
+    parts = []
+    for (model, method), recs in sorted(group(records, ["model", "method"]).items()):
+        note = unconverged(recs)
+        if note:
+            parts.append(f"{json.loads(model)}/{json.loads(method)} {note}")
+    if not parts:
+        return ""
+    n = sum(r.get("converged") is False for r in records)
+    return (f" ⚠ {n} of the {len(records)} ok cases did not converge — "
+            + "; ".join(parts) + ": their figures are those of unfinished fits.")
+
+
 def summary_rows(records) -> list[dict]:
     rows = []
     for _, recs in sorted(group(records, ["variant", "axes", "model", "method"]).items()):
@@ -67,11 +91,14 @@ def summary_table(records) -> str:
     rows = summary_rows(records)
     groups = group(records, ["variant", "axes", "model", "method"])
     present = [t for t in TABLE if any(math.isfinite(r[t[0]][0]) for r in rows)]
-    head = ["variant", "grid", "model", "method", "n"] + [h for _, h, _ in present]
+    head = ["variant", "grid", "model", "method", "n", "converged"]
+    head += [h for _, h, _ in present]
     head.append("weakly determined (share of param. floor)")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r, (_, recs) in zip(rows, sorted(groups.items()), strict=True):
-        cells = [r["variant"], r["axes"], r["model"], r["method"], str(r["n"])]
+        note = unconverged(recs)
+        cells = [r["variant"], r["axes"], r["model"], r["method"], str(r["n"]),
+                 f"⚠ {note}" if note else "yes"]
         cells += [mean_sd_cell(r[k][0], r[k][1], f) for k, _, f in present]
         cells.append(", ".join(f"⚠ {n} {100 * v:.0f} %" for n, v in _weak(recs)) or "–")
         lines.append("| " + " | ".join(cells) + " |")
@@ -100,7 +127,8 @@ def pooled_ratio(recs, n_resamples: int = 2000):
 def yardstick_table(records) -> str:
     """Held-out error against the floor, pooled over seeds, per configuration."""
     head = ["variant", "grid", "model", "method", "n", "held-out RMS over seeds [µm]",
-            "mean floor [µm] (parameters, reading)", "held-out / floor [95 % CI]"]
+            "mean floor [µm] (parameters, bias, reading)", "held-out / floor [95 % CI]",
+            "seeds above their predicted 95 %"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for _, recs in sorted(group(records, ["variant", "axes", "model", "method"]).items()):
         ratio, lo, hi, n = pooled_ratio(recs)
@@ -111,31 +139,71 @@ def yardstick_table(records) -> str:
         f = [r["floor_um"] for r in recs if r.get("floor_um")]
         fp = [r.get("floor_param_um") for r in recs if r.get("floor_um")]
         fr = [r.get("floor_reading_um") for r in recs if r.get("floor_um")]
+        fb = [r.get("floor_bias_um") for r in recs if r.get("floor_um")]
+        bias = "–" if all(b is None for b in fb) else f"{mean_ci(fb)[0]:.2f}"
+        p95 = [(r["heldout_rms_um"], r["floor_p95_um"]) for r in recs
+               if r.get("floor_p95_um") is not None]
+        above = (f"{sum(x > y for x, y in p95)} of {len(p95)}" if p95 else "–")
         ci = f" [{lo:.2f}, {hi:.2f}]" if math.isfinite(lo) else ""
+        note = unconverged(recs)
         lines.append("| " + " | ".join([
-            r0.get("variant") or "-", axes_label(r0.get("axes", {})), r0["model"],
-            r0["method"], str(n), f"{np.sqrt(np.mean(np.square(h))):.2f}",
-            f"{np.mean(f):.2f} ({mean_ci(fp)[0]:.2f}, {mean_ci(fr)[0]:.2f})", f"{ratio:.2f}{ci}"])
-            + " |")
+            r0.get("variant") or "-", axes_label(r0.get("axes", {})),
+            r0["model"] + (f" ⚠ {note}" if note else ""), r0["method"], str(n),
+            f"{np.sqrt(np.mean(np.square(h))):.2f}",
+            f"{np.mean(f):.2f} ({mean_ci(fp)[0]:.2f}, {bias}, {mean_ci(fr)[0]:.2f})",
+            f"{ratio:.2f}{ci}", above]) + " |")
     return "\n".join(lines)
 
 
 def weak_warnings(records) -> list[str]:
-    """One line per configuration whose parameter floor is mostly a weak direction."""
+    """One line per configuration whose parameter floor is mostly a weak direction; every
+    clause is generated from quantities that support it (the data's calibrated lengths, the
+    pooled held-out / floor and its interval, the best model on the same data)."""
     out = []
-    for _, recs in sorted(group(records, ["variant", "axes", "model", "method"]).items()):
+    by_data = group(records, ["variant", "axes"])
+    for key, recs in sorted(group(records, ["variant", "axes", "model", "method"]).items()):
         r0 = recs[0]
         for name, share in _weak(recs):
             param = mean_ci([r.get("floor_param_um") for r in recs])[0]
             held = mean_ci([r.get("heldout_rms_um") for r in recs])[0]
-            out.append(
-                f"- ⚠ {r0['model']} / {r0['method']} ({r0.get('variant') or '-'}, "
-                f"{axes_label(r0.get('axes', {}))}): {100 * share:.0f} % of its predicted "
-                f"parameter floor ({param:.2f} µm) is the uncertainty of the {name}: these "
-                f"data determine the {name} poorly (a calibrated length, e.g. a ball bar, "
-                "fixes it), and systematic errors are amplified along it. Its held-out "
-                f"error ({held:.2f} µm) reflects the data's identifiability, not the method.")
+            line = (f"- ⚠ {r0['model']} / {r0['method']} ({r0.get('variant') or '-'}, "
+                    f"{axes_label(r0.get('axes', {}))}): {100 * share:.0f} % of its predicted "
+                    f"parameter floor ({param:.2f} µm) is the uncertainty of the {name}: these "
+                    f"data determine the {name} poorly{_lengths_clause(recs, name)}, and "
+                    "systematic errors are amplified along it.")
+            same = by_data[key[:2]]
+            out.append(line + _heldout_clause(recs, held, same))
     return out
+
+
+def _lengths_clause(recs, name: str) -> str:
+    """What the data's calibrated lengths (result field ``n_lengths``) say about the scale."""
+    lengths = {r.get("n_lengths") for r in recs}
+    if None in lengths:
+        return ""
+    if lengths == {0}:
+        return (" (these data have no calibrated length; a ball bar or ball plate fixes the "
+                "column scale)" if name == "column scale" else " (no calibrated length)")
+    return f" even with the {min(lengths)} calibrated length(s) in these data"
+
+
+def _heldout_clause(recs, held: float, same) -> str:
+    """Whether the held-out error is what the floor predicts (identifiability) or above it
+    (what the model does not represent), from the pooled ratio's interval."""
+    ratio, lo, hi, n = pooled_ratio(recs)
+    if not n or not math.isfinite(lo):
+        return ""
+    if lo > 1.0:
+        best = min(((mean_ci([r.get("heldout_rms_um") for r in rs])[0], json.loads(m))
+                    for (m,), rs in group(same, ["model"]).items()), default=None)
+        other = (f"; {best[1]} reaches {best[0]:.2f} µm on the same data"
+                 if best and best[1] != recs[0]["model"] else "")
+        return (f" Its held-out error ({held:.2f} µm) is {ratio:.2f} [{lo:.2f}, {hi:.2f}] "
+                f"× its floor (n = {n} seeds): most of it is error the model does not "
+                f"represent, not the data's identifiability{other}.")
+    return (f" Its held-out error ({held:.2f} µm, {ratio:.2f} [{lo:.2f}, {hi:.2f}] × its "
+            f"floor, n = {n} seeds) is what these data allow this estimator: the "
+            "identifiability, not the method.")
 
 
 def iso_lines(records) -> list[str]:
@@ -169,7 +237,7 @@ def _by_category(ax, records, categories, category_of, numeric: bool) -> None:
         cats = [c for c in categories if c in by]
         stats = [mean_ci(by[c]) for c in cats]
         yerr = [0 if not math.isfinite(st[2]) else st[2] for st in stats]
-        label = f"{json.loads(model)}/{json.loads(method)}"
+        label = _label(f"{json.loads(model)}/{json.loads(method)}", recs)
         if numeric:
             ax.errorbar([json.loads(c) for c in cats], [st[0] for st in stats], yerr=yerr,
                         marker="o", capsize=3, label=label)
@@ -191,6 +259,13 @@ def _plots(records, out: Path) -> list[tuple[str, str]]:
     return made
 
 
+def _label(name: str, recs) -> str:
+    """A series' label; fits that did not converge are flagged on it (no comparison may hide
+    that one side did not converge)."""
+    bad = sum(r.get("converged") is False for r in recs)
+    return f"{name} (⚠ {bad}/{len(recs)} not converged)" if bad else name
+
+
 def _convergence_plot(plt, records, out: Path) -> list:
     """Convergence curves: the first case of each model/method."""
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -198,7 +273,7 @@ def _convergence_plot(plt, records, out: Path) -> list:
         hs = [r["history"] for r in recs if r.get("history")]
         if hs:
             ax.plot([p[0] for p in hs[0]], [p[1] for p in hs[0]],
-                    label=f"{json.loads(model)}/{json.loads(method)}")
+                    label=_label(f"{json.loads(model)}/{json.loads(method)}", recs))
     made = []
     if ax.lines:
         ax.set(xlabel="iteration / generation", ylabel="f [µm] (log)", yscale="log",
@@ -260,7 +335,7 @@ def _pooled_plots(plt, records, out: Path) -> list:
         if len(groups) < 2:
             continue
         fig, ax = plt.subplots(figsize=(7, 4))
-        names = [json.loads(k[0]) for k in sorted(groups)]
+        names = [_label(json.loads(k[0]), groups[k]) for k in sorted(groups)]
         stats = [mean_ci([r.get("heldout_rms_um") for r in groups[k]]) for k in sorted(groups)]
         ax.bar(names, [s[0] for s in stats],
                yerr=[0 if not math.isfinite(s[2]) else s[2] for s in stats], capsize=4)
@@ -277,17 +352,25 @@ INTRO = (
     "Held-out error: RMS 3D probe error at random workspace configurations of the true arm, "
     "each measured under the probing force with real readings (read noise, quantisation, "
     "the encoders' systematic errors), after the best rigid alignment (the base frame is "
-    "not observable from artifacts at unknown places). Floor: the predicted held-out error "
-    "of the estimator used from the readings' random errors alone, the root sum of squares "
-    "of a parameter term (the fit's noise) and a reading term (the held-out readings' own "
-    "noise); defined in docs/calibration.md, 'The floor'. Systematic errors (encoder "
-    "harmonics, compliance, geometry the model lacks) are not in the floor: representing "
-    "them is the model's job. Values are mean ± sd over seeds.")
+    "not observable from artifacts at unknown places); a compliance model predicts each "
+    "point with the force a user knows (the nominal trigger force along the stylus; "
+    "`heldout_true_force_rms_um`: with the true force). Floor: the expected held-out RMS of "
+    "the estimator used (docs/calibration.md, 'The floor'), the root sum of squares of a "
+    "parameter term (the readings' noise through the fit), a bias term (models with term "
+    "priors: what shrinking or holding a term group costs when the group has the largest "
+    "size the data cannot exclude) and a reading term (the held-out readings' own noise). "
+    "Systematic errors the model cannot represent (encoder harmonics, compliance, geometry "
+    "it lacks) are not in the floor: representing them is the model's job. Values are mean "
+    "± sd over seeds; 'converged' says whether every fit stopped by its convergence rule "
+    "(docs/calibration.md, 'Why a fit stopped').")
 YARDSTICK = (
-    "Held-out / floor ≈ 1 means nothing but the readings' noise is left; above 1 it measures "
-    "what the model or the method misses. Pooled over seeds: RMS of the held-out errors / "
-    "mean floor, 95 % percentile-bootstrap interval over seeds (a single run scatters "
-    "around its floor).")
+    "Held-out / floor ≈ 1: the calibration is as good as the readings' noise and its own "
+    "priors allow; above 1 it measures what the model or the method misses. Below 1 "
+    "happens: single runs scatter around their floor (the last column counts the seeds "
+    "above their own predicted 95th percentile, `floor_p95_um`; about 1 in 20 is expected), "
+    "and where term groups are given the largest size the data cannot exclude the floor "
+    "leans high (its bias term is an upper-side value). Pooled over seeds: RMS of the "
+    "held-out errors / mean floor, 95 % percentile-bootstrap interval over the n seeds.")
 
 
 def write_report(directory: str | Path) -> Path:
@@ -305,7 +388,8 @@ def write_report(directory: str | Path) -> Path:
     lines = [f"# Suite report: {manifest.get('suite', d.name)}", ""]
     if manifest.get("description"):
         lines += [manifest["description"], ""]
-    lines += [f"{len(records)} of {n_total} cases done: {len(ok)} ok, {len(failed)} failed.",
+    lines += [f"{len(records)} of {n_total} cases done: {len(ok)} ok, {len(failed)} failed."
+              + convergence_line(ok),
               "", INTRO, "", "## Summary", ""]
     lines.append(summary_table(ok) if ok else "(no successful case)")
     lines.append("")

@@ -36,8 +36,10 @@ FLOORS_INTRO = (
     "What the data can support, beside what was achieved: per model spec (rows) and "
     "scenario (columns), held-out RMS over seeds / the mean floor of the estimator used / "
     "the mean floor of plain least squares on the same data (no term priors; for models "
-    "without terms the two floors are the same). A plain-LSQ floor far above the "
-    "estimator's floor means the term priors, not the data, hold some terms.")
+    "without terms the two floors are the same). The estimator's floor includes the bias of "
+    "shrinking and holding term groups at the sizes the data leave open; the plain-LSQ "
+    "floor is the noise of fitting every term freely. A plain-LSQ floor far above the "
+    "estimator's means the priors, not the data, keep those terms in check.")
 MASS_INTRO = (
     "Each calibration repeated with a wrong nominal mass model, one link's mass (or all "
     "links') × 0.8 and × 1.2, used both to calibrate and to predict; held-out RMS [µm], "
