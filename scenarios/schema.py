@@ -120,6 +120,12 @@ class ProbeConfig:
     stylus_length_mm: float = _f(30.0, 1.0, 200.0)
     stylus_diameter_mm: float = _f(2.5, 0.1, 20.0)
     force_n: float = _f(0.0, 0.0, 50.0, doc="probing force along the surface normal")
+    force_scatter: float = _f(
+        0.0, 0.0, 1.0, doc="touch-to-touch sd of the force's magnitude, relative to force_n"
+    )
+    force_angle_scatter_deg: float = _f(
+        0.0, 0.0, 45.0, doc="touch-to-touch sd of the force's tilt from the normal, per axis"
+    )
     max_shank_angle_deg: float = _f(
         70.0, 1.0, 89.0, doc="largest angle between stylus (outward) and normal"
     )

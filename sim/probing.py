@@ -17,7 +17,7 @@ from . import plans
 from .planner import candidates
 from .postures import Posture, posture_configuration
 from .statics import ArmSolver, NotConverged
-from .world import World, build_world, stream
+from .world import World, build_world, probe_forces, stream
 
 
 @dataclass(frozen=True)
@@ -120,7 +120,7 @@ class Prober:
                 f"stylus within {np.degrees(task.max_shank):.0f} deg of the "
                 "normal; move the artifact or shrink its cap"
             )
-        force = w.force * task.normal
+        force = probe_forces(w, task.normal, stream(w.seed, 4, task.placement, task.touch))[0]
         order = rng.permutation(len(cands))
         for k in order[:4]:
             q0 = cands[k].copy()
@@ -352,7 +352,8 @@ def touch_articulated(prober: Prober, target, normal, branch: int, d0: float,
     start = q0.copy()
     start[0] *= prober.scale  # nominal d0 as true travel
     try:
-        eq = prober.solver.touch(target, w.force * normal, start)
+        force = probe_forces(w, normal, rng)[0]
+        eq = prober.solver.touch(target, force, start)
     except NotConverged:
         raise ArmcalError(f"{where}: the true arm's IK did not converge") from None
     if np.max(np.abs(eq.joints[1:] - q0[1:])) > 0.1:
@@ -361,5 +362,5 @@ def touch_articulated(prober: Prober, target, normal, branch: int, d0: float,
     joints_true[0] = eq.joints[0] / prober.scale
     rigid = prober.solver.rigid_tip(eq.joints)
     return TouchRecord(index, label, kind, w.encoders.read(joints_true, rng), joints_true,
-                       float(eq.joints[0]), eq.tip, eq.tip - rigid, w.force * normal, normal,
+                       float(eq.joints[0]), eq.tip, eq.tip - rigid, force, normal,
                        eq.iterations, eq.compliance.copy())

@@ -2,7 +2,8 @@
 
 Every random draw comes from ``numpy.random.SeedSequence(seed, spawn_key=...)`` streams:
 ``(0,)`` geometry errors, ``(1,)`` encoder harmonics, ``(3, p)`` the random touch plan of
-placement p, ``(2, p, t)`` configuration choice and read noise of touch t of placement p.
+placement p, ``(2, p, t)`` configuration choice and read noise of touch t of placement p,
+``(4, p, t)`` its probe-force scatter (drawn only when the scenario asks for scatter).
 So the same seed gives the same arm, and a touch's result does not depend on which process
 simulates it or in which order.
 """
@@ -26,6 +27,23 @@ from .planner import NominalArm
 
 def stream(seed: int, *key: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=tuple(key)))
+
+
+def probe_forces(world, normals: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(N, 3) [N] the reaction on the probe of touches along the outward unit ``normals``
+    (N, 3): ``probe.force_n`` along each, with the scenario's touch-to-touch scatter --
+    magnitude x (1 + force_scatter z), direction tilted by a Gaussian tangent vector of sd
+    ``force_angle_scatter_deg`` per axis. Without scatter nothing is drawn from ``rng``."""
+    normals = np.atleast_2d(np.asarray(normals, float))
+    p = world.scenario.probe
+    if not (p.force_scatter or p.force_angle_scatter_deg) or not world.force:
+        return world.force * normals
+    tilt = np.radians(p.force_angle_scatter_deg) * rng.standard_normal(normals.shape)
+    tilt -= np.einsum("ni,ni->n", tilt, normals)[:, None] * normals  # tangent part
+    d = normals + tilt
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    size = np.maximum(1.0 + p.force_scatter * rng.standard_normal(len(d)), 0.0)
+    return world.force * size[:, None] * d
 
 
 @dataclass(frozen=True)

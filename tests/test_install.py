@@ -68,6 +68,7 @@ def _calibrate_and_suite(cwd: Path, out: Path, env=None, executor="local"):
     r = _armcal(["suite", "run", suite, "--out", out / "run", "--workers", 2, "--executor",
                  executor], cwd, env)
     assert r.returncode == 0, r.stderr
+    assert "failed: 0; not converged: 0;" in r.stderr  # every fit says why it stopped
     cal = json.loads((out / "cal.json").read_text())
     res = _results(out / "run" / "results.jsonl")
     assert all(r["status"] == "ok" for r in res.values()), res

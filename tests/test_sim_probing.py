@@ -145,3 +145,32 @@ def test_world_draws_are_seeded():
     kinds = np.array([p.kind == "angle" for p in get_model("rpy").parameters])
     assert np.max(np.abs(delta[kinds])) <= np.radians(0.14)
     assert np.max(np.abs(delta[~kinds])) <= 0.12e-3
+
+
+def test_probe_force_scatter():
+    """[probe] force_scatter / force_angle_scatter_deg: none by default (exactly force_n
+    along the normal, nothing drawn); with scatter, the magnitude's relative sd and the
+    tilt's per-axis sd are the scenario's, and simulated touches carry it."""
+    from armcal.sim.world import probe_forces
+
+    sc = load_scenario("complete")
+    w = build_world(sc, 2)
+    n = cap_normals("random", 2000, np.array([0.0, 0.0, 1.0]), np.radians(60),
+                    np.random.default_rng(1))
+    rng = np.random.default_rng(5)
+    assert np.array_equal(probe_forces(w, n, rng), w.force * n)
+    assert rng.standard_normal() == np.random.default_rng(5).standard_normal()  # no draw
+    w2 = build_world(sc.replace({"probe": {"force_scatter": 0.1,
+                                           "force_angle_scatter_deg": 5.0}}), 2)
+    f = probe_forces(w2, n, np.random.default_rng(6))
+    size = np.linalg.norm(f, axis=1) / w2.force
+    assert np.std(size) == pytest.approx(0.1, rel=0.1) and np.mean(size) == pytest.approx(
+        1.0, abs=0.01)
+    tilt = np.arccos(np.clip(np.einsum("ni,ni->n", f / np.linalg.norm(f, axis=1)[:, None],
+                                       n), -1, 1))
+    assert np.sqrt(np.mean(tilt**2)) == pytest.approx(np.sqrt(2) * np.radians(5.0), rel=0.1)
+    res = simulate_scenario(w2.scenario, 2, workers=1)
+    mags = np.linalg.norm([t.force for t in res.touches], axis=1)
+    assert np.std(mags) > 0.05 * w2.force
+    base = simulate_scenario(sc, 2, workers=1)
+    assert np.allclose(np.linalg.norm([t.force for t in base.touches], axis=1), w.force)

@@ -96,7 +96,7 @@ class Floor:
 
     @property
     def total_um(self) -> float:
-        return float(np.sqrt(self.param_um**2 + self.bias_um**2 + (self.reading_um or 0.0)**2))
+        return float(np.hypot(np.hypot(self.param_um, self.reading_um or 0.0), self.bias_um))
 
     def to_json(self) -> dict:
         return {"floor_um": self.total_um, "floor_param_um": self.param_um,

@@ -66,9 +66,25 @@ def cmd_suite(args) -> int:
                   dashboard=args.dashboard)
     print(f"armcal suite: {suite.name}: {s['cases']} cases, ran {s['ran']}, "
           f"skipped {s['skipped']} (already done); failed: {s['failed_total']}; "
+          f"not converged: {_unconverged(Path(args.out) / 'results.jsonl')}; "
           f"{s['seconds']:.1f} s; results in {Path(args.out) / 'results.jsonl'}",
           file=sys.stderr)
     return 0
+
+
+def _unconverged(results) -> str:
+    """'0', or 'N (model/method k, ...)' for the ok cases whose fit did not converge."""
+    from armcal.evaluation.runs.runner import read_results
+
+    counts: dict = {}
+    for r in read_results(results):
+        if r.get("status") == "ok" and r.get("converged") is False:
+            key = f"{r['model']}/{r['method']}"
+            counts[key] = counts.get(key, 0) + 1
+    if not counts:
+        return "0"
+    return (f"{sum(counts.values())} ("
+            + ", ".join(f"{k} {c}" for k, c in sorted(counts.items())) + ")")
 
 
 def cmd_report(args) -> int:
@@ -113,6 +129,6 @@ def cmd_demo(args) -> int:
     report = write_report(d)
     ok = [r for r in read_results(d / "results.jsonl") if r.get("status") == "ok"]
     print(summary_table(ok))
-    print(f"\n{s['cases']} cases ({s['skipped']} already done), {s['failed_total']} failed; "
-          f"report: {report}")
+    print(f"\n{s['cases']} cases ({s['skipped']} already done), {s['failed_total']} failed, "
+          f"not converged: {_unconverged(d / 'results.jsonl')}; report: {report}")
     return 0 if s["failed_total"] == 0 else 1

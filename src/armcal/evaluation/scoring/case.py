@@ -186,7 +186,8 @@ def score_case(case: Case, dataset_path: str) -> dict:
     options = method_options(case.calibrate, case.method)
     res = calibrate(problem, case.method, seed=case.seed, **options)
     calib_seconds = time.perf_counter() - t
-    out = {"n_touches": len(ds), "train_rms_um": res.rms_um}
+    out = {"n_touches": len(ds), "n_lengths": len(problem.length_values),
+           "train_rms_um": res.rms_um}
     q_h, true_h, f_h = read_joints_csv(base + ".heldout.csv", true_tips=True, forces=True)
     f_user = user_forces(problem.model, res.params, q_h, ds.scenario)
     out.update(_heldout_metrics(problem, res.params, q_h, true_h, f_h, f_user))

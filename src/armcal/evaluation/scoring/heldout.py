@@ -51,7 +51,10 @@ def heldout_set(world, n: int):
     q_true = arm.random_joints(n, stream(world.seed, 77))
     u = world.nominal_arm().points(q_true)[4]  # stylus direction, joint 3 -> tip
     cap = np.radians(world.scenario.probe.max_shank_angle_deg)
-    forces = world.force * probing_normals(-u, cap, stream(world.seed, 79))
+    from armcal.sim.world import probe_forces
+
+    forces = probe_forces(world, probing_normals(-u, cap, stream(world.seed, 79)),
+                          stream(world.seed, 81))
     readings = world.encoders.read(q_true, stream(world.seed, 80))
     return readings, arm.tip(q_true, forces), forces
 
