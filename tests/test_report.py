@@ -99,3 +99,23 @@ def test_unconverged_fits_are_flagged_everywhere(tmp_path):
     assert _label("mdh/lm", [r for r in recs if r["model"] == "mdh"]).endswith(
         "(⚠ 8/8 not converged)")
     assert _label("rpy/lm", [r for r in recs if r["model"] == "rpy"]) == "rpy/lm"
+
+
+def test_pooled_ratio_interval_coverage_is_simulated_and_printed(tmp_path):
+    """The yardstick interval's coverage at its n (reports/stats.ratio_coverage) is >= 90 %
+    where the report prints the interval (n >= MIN_SEEDS_FOR_INTERVAL), and is printed
+    beside it; below that n the report shows no interval."""
+    from armcal.evaluation.reports.stats import MIN_SEEDS_FOR_INTERVAL, ratio_coverage
+
+    assert ratio_coverage(MIN_SEEDS_FOR_INTERVAL) >= 0.90
+    assert ratio_coverage(40) >= 0.90 and ratio_coverage(3) < 0.90
+    rng = np.random.default_rng(2)
+    recs = [{"case_id": f"rpy-lm-s{s}", "status": "ok", "model": "rpy", "method": "lm",
+             "seed": s, "variant": "v", "axes": {}, "floor_um": 1.0, "floor_param_um": 0.5,
+             "floor_reading_um": 0.9, "heldout_rms_um": float(np.sqrt(rng.chisquare(3) / 3))}
+            for s in range(40)]
+    from armcal.evaluation.reports.report import yardstick_table
+
+    row = yardstick_table(recs).splitlines()[-1]
+    assert f"(coverage {100 * ratio_coverage(40):.0f} % at n = 40)" in row
+    assert "coverage" not in yardstick_table(recs[:5]).splitlines()[-1]

@@ -12,7 +12,12 @@ import numpy as np
 from armcal.calib.errors import ArmcalError
 from armcal.calib.io.atomic import atomic_write_text
 from armcal.evaluation.reports.figures import save_png
-from armcal.evaluation.reports.stats import mean_ci, percentile_ci
+from armcal.evaluation.reports.stats import (
+    MIN_SEEDS_FOR_INTERVAL,
+    mean_ci,
+    percentile_ci,
+    ratio_coverage,
+)
 from armcal.evaluation.reports.tables import axes_label, group, mean_sd_cell
 from armcal.evaluation.reports.terms import terms_sections
 from armcal.evaluation.runs.runner import read_manifest, read_results
@@ -144,7 +149,8 @@ def yardstick_table(records) -> str:
         p95 = [(r["heldout_rms_um"], r["floor_p95_um"]) for r in recs
                if r.get("floor_p95_um") is not None]
         above = (f"{sum(x > y for x, y in p95)} of {len(p95)}" if p95 else "–")
-        ci = f" [{lo:.2f}, {hi:.2f}]" if math.isfinite(lo) else ""
+        ci = (f" [{lo:.2f}, {hi:.2f}] (coverage {100 * ratio_coverage(n):.0f} % at n = {n})"
+              if math.isfinite(lo) and n >= MIN_SEEDS_FOR_INTERVAL else "")
         note = unconverged(recs)
         lines.append("| " + " | ".join([
             r0.get("variant") or "-", axes_label(r0.get("axes", {})),
@@ -370,7 +376,9 @@ YARDSTICK = (
     "above their own predicted 95th percentile, `floor_p95_um`; about 1 in 20 is expected), "
     "and where term groups are given the largest size the data cannot exclude the floor "
     "leans high (its bias term is an upper-side value). Pooled over seeds: RMS of the "
-    "held-out errors / mean floor, 95 % percentile-bootstrap interval over the n seeds.")
+    "held-out errors / mean floor, with its 95 % percentile-bootstrap interval over the n "
+    "seeds and that interval's coverage at n, simulated with each seed's held-out RMS its "
+    "floor x sqrt(chi2_3 / 3); below 20 seeds (coverage under 90 %) no interval is shown.")
 
 
 def write_report(directory: str | Path) -> Path:

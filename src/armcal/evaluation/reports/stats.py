@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -31,3 +32,25 @@ def percentile_ci(samples: tuple, statistic, paired: bool, n_resamples: int = 20
                    n_resamples=n_resamples, method="percentile",
                    rng=np.random.default_rng(0)).confidence_interval
     return float(ci.low), float(ci.high)
+
+
+#: the pooled held-out / floor interval is printed from this many seeds on: below, its
+#: simulated coverage (:func:`ratio_coverage`) is under 90 % for every shape tried
+MIN_SEEDS_FOR_INTERVAL = 20
+
+
+@functools.cache
+def ratio_coverage(n: int, dof: int = 3, trials: int = 400, resamples: int = 500) -> float:
+    """Simulated coverage of the yardstick's 95 % percentile-bootstrap interval of
+    RMS(held-out) / mean(floor) over ``n`` seeds (pairs resampled) when each seed's held-out
+    RMS is its floor times sqrt(chi2_dof / dof) (the floor exact, floors uniform in
+    [0.8, 1.2]): the share of ``trials`` intervals containing 1 (seeded)."""
+    rng = np.random.default_rng(0)
+    f = rng.uniform(0.8, 1.2, (trials, n))
+    h = f * np.sqrt(rng.chisquare(dof, (trials, n)) / dof)
+    idx = rng.integers(0, n, (trials, resamples, n))
+    hb = np.take_along_axis(h[:, None, :].repeat(resamples, 1), idx, 2)
+    fb = np.take_along_axis(f[:, None, :].repeat(resamples, 1), idx, 2)
+    r = np.sqrt(np.mean(hb**2, -1)) / np.mean(fb, -1)
+    lo, hi = np.quantile(r, [0.025, 0.975], axis=1)
+    return float(np.mean((lo <= 1.0) & (1.0 <= hi)))
