@@ -47,7 +47,10 @@ class CalibrationResult:
     fixed parameters and unidentifiable directions), None where not meaningful;
     rank / n_unknowns: of the column-scaled Jacobian (the rank rule); ``calibrate`` reports
     the data's rank at the start, the rank ``armcal identify`` reports for the same touches
-    (``finish`` leaves the rank at the solution, whose subspace the covariance uses).
+    (``finish`` leaves the rank at the solution, whose subspace the covariance uses);
+    problem: the problem as solved -- the calibrator's own copy of the one it was given (which
+    it never changes), with the loads' reference at the solution and the terms' priors it
+    used: what covariance, rank and floors at the solution are computed with.
     """
 
     method: str
@@ -72,6 +75,7 @@ class CalibrationResult:
     fit_status: str = "failed"
     #: {instrument label: (R (3, 3), t (3,) [m])}: registrations of external measurements
     registrations: dict = field(default_factory=dict)
+    problem: Problem | None = field(default=None, repr=False, compare=False)
 
     @property
     def rms_um(self) -> float:
@@ -137,6 +141,7 @@ def finish(problem: Problem, u: np.ndarray, *, method: str, status: str, message
         extra=extra or {},
         fit_status=fit_status,
         registrations=_registrations(problem, u),
+        problem=problem.copy(),
     )
 
 

@@ -345,6 +345,13 @@ class TermModel(ParameterTable):
         return self._each(lambda x, b: self.chain.jacobian_joints(x, joints, b[0], b[1]),
                           params, joints, forces, basis, derivative=True)
 
+    def basis_columns(self, name: str) -> tuple[int, ...]:
+        """The columns of :meth:`basis`'s B that term parameter ``name`` multiplies, sorted
+        (read from the chain, the one place the layout is made): one for an encoder
+        harmonic coefficient (its cos or sin column), several for a compliance."""
+        i = self.index(name)
+        return tuple(sorted({c for op in self.chain.ops for p, c, _ in op.basis if p == i}))
+
     def nominal(self, base_params: np.ndarray) -> np.ndarray:
         """Full parameter vector: the base model's ``base_params`` and zero terms."""
         x = np.zeros(self.n_params)

@@ -1,34 +1,35 @@
 """Measure plans as the suites do, plus the held-out error with exact readings.
 
-``python -m armcal.evaluation.design.check MODEL N_SEEDS SCENARIO [SCENARIO ...]
-[--geometry-only]`` prints, per scenario and over seeds 1..N_SEEDS, the suites'
+:func:`measure` (``python -m tools.design_check MODEL N_SEEDS SCENARIO [SCENARIO ...]
+[--geometry-only]`` from the checkout prints it per scenario) gives, over seeds, the suites'
 ``heldout_rms_um`` and ``floor_um`` with its parameter and reading terms (prepare_dataset +
 score_case: same datasets, held-out set and calibration as ``armcal suite run``), and
 ``heldout_exact_rms_um``: the same calibrated model on the same held-out configurations read
 without quantisation or read noise (the part of the held-out error that is the
 calibration's; the suites' readings add the floor's reading term). Mean, sd and the 95 %
-interval of the mean over the seeds; JSON lines.
+interval of the mean over the seeds.
 
-``python -m armcal.evaluation.design.check --prior MODEL N_SEEDS TOUCHES SCENARIO`` is the
-prior check (docs/design.md, "How wrong may the prior be"): plans of TOUCHES touches made with
-the prior (the nominal arm's tolerances) times 1/3, 1 and 3, and a random plan, each measured
-as above (the suites' held-out RMS over seeds 1..N_SEEDS, geometry-only arm) beside its
-predicted figures; the gain of each plan is the random plan's held-out RMS over its own.
+:func:`prior_check` (``python -m tools.design_check --prior MODEL N_SEEDS TOUCHES SCENARIO``)
+is the prior check (docs/design.md, "How wrong may the prior be"): plans of TOUCHES touches
+made with the prior (the nominal arm's tolerances) times 1/3, 1 and 3, and a random plan, each
+measured as above (geometry-only arm) beside its predicted figures; the gain of each plan is
+the random plan's held-out RMS over its own.
 """
 
 from __future__ import annotations
 
-import json
-import sys
 import tempfile
 
 import numpy as np
+
+from armcal.scenarios.schema import Scenario
 
 GEOMETRY_ONLY = {"compliance": {"enabled": False},
                  "encoder": {"graduation_arcsec": 0.0, "eccentricity_arcsec": 0.0}}
 
 
-def exact_heldout(sc_dict: dict, seed: int, model_name: str, heldout: int, mcap: str) -> float:
+def exact_heldout(scenario: Scenario, seed: int, model_name: str, heldout: int,
+                  mcap: str) -> float:
     """Held-out RMS [um] of the LM calibration of dataset ``mcap`` at exact readings."""
     from armcal.calib import get_model
     from armcal.calib.io.data import ProbeData
@@ -37,7 +38,6 @@ def exact_heldout(sc_dict: dict, seed: int, model_name: str, heldout: int, mcap:
     from armcal.calib.problem.residuals import Problem
     from armcal.calib.solvers.calibrators import calibrate
     from armcal.models import nominal_parameters
-    from armcal.scenarios.schema import scenario_from_dict
     from armcal.sim import TrueArm, build_world, read_dataset
 
     ds = read_dataset(mcap)
@@ -46,7 +46,7 @@ def exact_heldout(sc_dict: dict, seed: int, model_name: str, heldout: int, mcap:
     problem = Problem(model, ProbeData(ds.labels, ds.measured, "dataset"), arts,
                       nominal_parameters(model.name))
     res = calibrate(problem, "lm", seed=seed, max_iterations=200)
-    world = build_world(scenario_from_dict(sc_dict), seed)
+    world = build_world(scenario, seed)
     arm = TrueArm(world)
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(77,)))  # as scoring
     q = arm.random_joints(heldout, rng)
@@ -57,7 +57,9 @@ def exact_heldout(sc_dict: dict, seed: int, model_name: str, heldout: int, mcap:
     return float(np.sqrt(np.mean(err**2)) * 1e6)
 
 
-def measure(sc_dict: dict, model: str, seeds, heldout: int = 300) -> dict:
+def measure(scenario: Scenario, model: str, seeds, heldout: int = 300) -> dict:
+    """The suites' figures of ``scenario`` calibrated with ``model`` by LM, over ``seeds``
+    (see the module docstring): {figure: {mean, sd, ci95, values}}, n_touches, seeds."""
     from armcal.evaluation.runs.suite import Case
     from armcal.evaluation.scoring.case import prepare_dataset, score_case
 
@@ -65,11 +67,11 @@ def measure(sc_dict: dict, model: str, seeds, heldout: int = 300) -> dict:
     with tempfile.TemporaryDirectory() as d:
         for s in seeds:
             base = f"{d}/s{s}"
-            prepare_dataset(sc_dict, s, base, heldout, iso=False)
-            case = Case("check", "k", sc_dict, s, model, "lm", "", {}, {"max_iterations": 200},
-                        {"iso": False})
+            prepare_dataset(scenario, s, base, heldout, iso=False)
+            case = Case("check", "k", scenario, s, model, "lm", "", {}, {"max_iterations": 200},
+                        {"heldout": heldout, "iso": False})
             r = score_case(case, base + ".mcap")
-            r["heldout_exact_rms_um"] = exact_heldout(sc_dict, s, model, heldout,
+            r["heldout_exact_rms_um"] = exact_heldout(scenario, s, model, heldout,
                                                       base + ".mcap")
             rows.append(r)
     out = {"n_touches": rows[0]["n_touches"], "seeds": list(seeds)}
@@ -91,7 +93,7 @@ def prior_check(scenario: str, model: str, touches: int, seeds,
     (criterion under the prior it was made with and under the nominal prior) and the suites'
     measures over ``seeds`` (:func:`measure`, geometry-only arm), and ``gain`` = the random
     plan's held-out RMS / this plan's."""
-    from armcal.scenarios.schema import load_scenario, merge, scenario_from_dict
+    from armcal.scenarios.schema import load_scenario, scenario_from_dict
 
     from .output import assess, run_plan, scenario_touches
     from .planner import setup
@@ -104,35 +106,12 @@ def prior_check(scenario: str, model: str, touches: int, seeds,
         planned = scenario_from_dict(plan["scenario"], f"prior x{scale:g}")
         labels, joints, arts = scenario_touches(planned)
         nominal = assess(base, labels, joints, arts)
-        d = merge(planned.to_dict(), GEOMETRY_ONLY)
         rows.append({"prior_scale": scale, "strategy": strategy,
                      "criterion_own_prior_um": plan["figures"]["plan"]["criterion_um"],
                      "criterion_nominal_prior_um": nominal["criterion_um"],
-                     "floor_um": nominal["floor_um"], **measure(d, model, seeds)})
+                     "floor_um": nominal["floor_um"],
+                     **measure(planned.replace(GEOMETRY_ONLY), model, seeds)})
     random_h = rows[-1]["heldout_rms_um"]["mean"]
     for r in rows:
         r["gain"] = random_h / r["heldout_rms_um"]["mean"]
     return rows
-
-
-def main(argv: list[str]) -> None:
-    from armcal.scenarios.schema import load_scenario, merge
-
-    if argv and argv[0] == "--prior":
-        model, n, touches, scenario = argv[1], int(argv[2]), int(argv[3]), argv[4]
-        for row in prior_check(scenario, model, touches, range(1, n + 1)):
-            print(json.dumps(row), flush=True)
-        return
-    geo = "--geometry-only" in argv
-    argv = [a for a in argv if a != "--geometry-only"]
-    model, seeds, paths = argv[0], range(1, int(argv[1]) + 1), argv[2:]
-    for p in paths:
-        d = load_scenario(p).to_dict()
-        if geo:
-            d = merge(d, GEOMETRY_ONLY)
-        print(json.dumps({"scenario": p, "model": model, "geometry_only": geo,
-                          **measure(d, model, seeds)}), flush=True)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    main(sys.argv[1:])

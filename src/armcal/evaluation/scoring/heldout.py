@@ -25,6 +25,7 @@ from armcal.calib.analysis.floor import reading_sigma
 from armcal.calib.io.joints import write_joints_csv
 from armcal.calib.units import ARCSEC
 from armcal.models.meshes import rotation_z_to
+from armcal.scenarios.schema import Scenario
 
 
 def stream(seed: int, key: int) -> np.random.Generator:
@@ -59,7 +60,7 @@ def heldout_set(world, n: int):
     return readings, arm.tip(q_true, forces), forces
 
 
-def user_forces(model, params: np.ndarray, joints: np.ndarray, scenario: dict):
+def user_forces(model, params: np.ndarray, joints: np.ndarray, scenario: Scenario):
     """(N, 3) [N] the probe force a user knows at each held-out point: the scenario's
     nominal trigger force ``probe.force_n`` along the stylus of the calibrated geometry at
     the readings ``joints`` (a hard probe has no force sensor, and the touched surface's
@@ -69,7 +70,7 @@ def user_forces(model, params: np.ndarray, joints: np.ndarray, scenario: dict):
         return None
     from armcal.calib.terms.compliance import stylus_directions
 
-    force = float(scenario.get("probe", {}).get("force_n", 0.0))
+    force = float(scenario.probe.force_n)
     return force * stylus_directions(model.base, params, np.asarray(joints, float))
 
 
@@ -79,12 +80,10 @@ def write_heldout(path: str, world, n: int) -> None:
     write_joints_csv(path, readings, tips, forces)
 
 
-def reading_sigma_of(scenario: dict) -> np.ndarray:
+def reading_sigma_of(scenario: Scenario) -> np.ndarray:
     """Random error (4,) of one reading of the scenario's encoders (d0 [m], theta [rad]):
     read noise and quantisation (:func:`armcal.calib.analysis.floor.reading_sigma`)."""
-    enc = scenario.get("encoder", {})
-    cpr = enc.get("counts_per_rev", 0)
-    return reading_sigma(enc.get("read_noise_arcsec", 0.0) * ARCSEC,
-                         2 * np.pi / cpr if cpr else 0.0,
-                         enc.get("column_noise_um", 0.0) * 1e-6,
-                         enc.get("column_resolution_um", 0.0) * 1e-6)
+    enc = scenario.encoder
+    cpr = enc.counts_per_rev
+    return reading_sigma(enc.read_noise_arcsec * ARCSEC, 2 * np.pi / cpr if cpr else 0.0,
+                         enc.column_noise_um * 1e-6, enc.column_resolution_um * 1e-6)
