@@ -132,7 +132,7 @@ def test_report_has_summary_table_and_plots(runs):
     _, _, out = runs
     path = write_report(out["local1"])
     text = path.read_text()
-    assert "| variant | grid | model | method | n | held-out RMS [µm]" in text
+    assert "| variant | grid | model | method | n | converged | held-out RMS [µm]" in text
     assert "2 of 2 cases done" not in text  # 4 cases
     assert "4 of 4 cases done: 4 ok, 0 failed" in text
     for name in ("convergence.png", "vs_encoder_read_noise_arcsec.png"):

@@ -288,8 +288,8 @@ def test_tau_upper_is_where_the_likelihood_ratio_reaches_the_threshold():
 
     m, _, s = _harmonic_arm(0.2)
     arts = ArtifactSet.uniform_spheres(s.data.label_names(), RADIUS * 1e3)
-    prob = Problem(m, s.data, arts, m.nominal(nominal_parameters("rpy")))
-    res = calibrate(prob, "lm")
+    res = calibrate(Problem(m, s.data, arts, m.nominal(nominal_parameters("rpy"))), "lm")
+    prob = res.problem  # as solved: its priors
     pri = prob.priors
     geo = prob.geometric()
     u0 = prob.lift(geo, calibrate(geo, "lm").u)
@@ -322,7 +322,7 @@ def test_bias_response_is_the_refit_of_perturbed_readings():
     truth's harmonic a_k of joint i by delta moves the readings by delta cos(k theta) and the
     refit (priors held) by (E + I) e delta -- for a free and for a held group, compared where
     it matters, at aligned workspace points."""
-    from armcal.calib.analysis.estimator import estimator_map
+    from armcal.calib.analysis.estimator import bias_response, estimator_map
     from armcal.calib.io.data import ProbeData
     from armcal.calib.solvers import lm
     from armcal.calib.terms import priors as P
@@ -330,13 +330,11 @@ def test_bias_response_is_the_refit_of_perturbed_readings():
     m, _, s = _harmonic_arm(0.2)
     arts = ArtifactSet.uniform_spheres(s.data.label_names(), RADIUS * 1e3)
     x0 = m.nominal(nominal_parameters("rpy"))
-    prob = Problem(m, s.data, arts, x0)
-    res = calibrate(prob, "lm")
+    res = calibrate(Problem(m, s.data, arts, x0), "lm")
+    prob = res.problem  # as solved: its priors and gauge
     pri = prob.priors
     held = [g for g, t in pri.tau.items() if t == 0.0]
-    M = estimator_map(prob, res.u)
-    _, J = prob.data_jacobian(res.u, projected=False)
-    sc = prob.column_scales
+    idx, E = bias_response(prob, res.u, estimator_map(prob, res.u))
     nf = prob.n_free
     q = np.random.default_rng(5).uniform(joint_ranges()[:, 0], joint_ranges()[:, 1], (200, 4))
     names = [k.name for k in prob.unknowns[:nf]]
@@ -356,8 +354,8 @@ def test_bias_response_is_the_refit_of_perturbed_readings():
                 joints[:, 0] /= 1.0 + delta
             pp = Problem(m, ProbeData(s.data.labels, joints, "perturbed"), arts, x0)
             moved = calibrate(pp, "lm").params - res.params
-            pred = np.zeros(m.n_params)
-            pred[prob.free] = (M[:nf, : prob.n_residuals] @ J[:, j]) * sc[:nf] * delta
+            pred = np.zeros(m.n_params)  # (E + I) e_j delta
+            pred[prob.free] = (E[:, list(idx).index(j)] + np.eye(nf)[j]) * delta
             err = aligned_errors(m.tips(res.params + pred, q), m.tips(res.params + moved, q))
             size = aligned_errors(m.tips(res.params + pred, q), m.tips(res.params, q))
             assert _rms_um(err) < 0.05 * _rms_um(size) + 1e-4, (name, _rms_um(err),

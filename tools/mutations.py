@@ -31,26 +31,33 @@ MUTATIONS: tuple[Mutation, ...] = (
     # ---------------------------------------------------------------- the floor (yardstick)
     Mutation(
         "floor-without-reading-term", "calib/analysis/floor.py",
-        "        return float(np.hypot(self.param_um, self.reading_um or 0.0))",
-        "        return float(self.param_um)",
+        "        return float(np.hypot(np.hypot(self.param_um, self.reading_um or 0.0), "
+        "self.bias_um))",
+        "        return float(np.hypot(self.param_um, self.bias_um))",
         (T_YARD,),
         "floor_um loses its reading term (multi-sphere's held-out/floor ratio 0.90 -> 1.46)"),
     Mutation(
         "floor-20-percent-low", "calib/analysis/floor.py",
-        "        return float(np.hypot(self.param_um, self.reading_um or 0.0))",
-        "        return 0.8 * float(np.hypot(self.param_um, self.reading_um or 0.0))",
+        "        return float(np.hypot(np.hypot(self.param_um, self.reading_um or 0.0), "
+        "self.bias_um))",
+        "        return 0.8 * float(np.hypot(np.hypot(self.param_um, self.reading_um or 0.0), "
+        "self.bias_um))",
         (T_YARD,),
         "floor_um 20 % too small: the yardstick's ratio would read 1.25"),
     Mutation(
         "floor-20-percent-high", "calib/analysis/floor.py",
-        "        return float(np.hypot(self.param_um, self.reading_um or 0.0))",
-        "        return 1.2 * float(np.hypot(self.param_um, self.reading_um or 0.0))",
+        "        return float(np.hypot(np.hypot(self.param_um, self.reading_um or 0.0), "
+        "self.bias_um))",
+        "        return 1.2 * float(np.hypot(np.hypot(self.param_um, self.reading_um or 0.0), "
+        "self.bias_um))",
         (T_YARD,),
         "floor_um 20 % too large: the yardstick's ratio would read 0.83"),
     Mutation(
         "floor-reading-noise-20-percent-low", "evaluation/scoring/case.py",
-        '    fl = floor(problem, u, q_h, "heldout", joint_sigma=js, cov=cov)',
-        '    fl = floor(problem, u, q_h, "heldout", joint_sigma=0.8 * js, cov=cov)',
+        '    fl = floor(problem, u, q_h, "heldout", joint_sigma=js, cov=cov, forces=f_h, '
+        'term_cap=caps)',
+        '    fl = floor(problem, u, q_h, "heldout", joint_sigma=0.8 * js, cov=cov, forces=f_h, '
+        'term_cap=caps)',
         (T_YARD,),
         "the suites' floor evaluated with the readings' noise 20 % too small"),
     Mutation(
@@ -243,14 +250,14 @@ MUTATIONS: tuple[Mutation, ...] = (
     # --------------------------------------------------------------------------- scoring
     Mutation(
         "heldout-error-unaligned", "evaluation/scoring/case.py",
-        "    err = aligned_errors(predict(model, params, q_h, f_h), true_h)",
-        "    err = np.linalg.norm(predict(model, params, q_h, f_h) - true_h, axis=-1)",
+        "    err = aligned_errors(predict(model, params, q_h, f_user), true_h)",
+        "    err = np.linalg.norm(predict(model, params, q_h, f_user) - true_h, axis=-1)",
         ("tests/test_yardstick.py::test_heldout_error_does_not_see_the_base_frame",),
         "heldout_rms_um without the best rigid alignment (the base frame counts as error)"),
     Mutation(
         "uncalibrated-is-calibrated", "evaluation/scoring/case.py",
-        "    err0 = aligned_errors(predict(model, problem.nominal, q_h, f_h), true_h)",
-        "    err0 = aligned_errors(predict(model, params, q_h, f_h), true_h)",
+        "    err0 = aligned_errors(predict(model, problem.nominal, q_h, f_user), true_h)",
+        "    err0 = aligned_errors(predict(model, params, q_h, f_user), true_h)",
         ("tests/test_yardstick.py::test_heldout_error_does_not_see_the_base_frame",),
         "uncalibrated_rms_um measured on the calibrated model"),
     Mutation(
@@ -271,4 +278,26 @@ MUTATIONS: tuple[Mutation, ...] = (
         '        return "inconclusive" if hi_t - lo_t < resolution(paper, null, scale) else "confirmed"',
         ("tests/test_paper_verdicts.py",),
         "the paper verdicts: wide intervals confirm, narrow ones are inconclusive"),
+    # ------------------------------------------------- issue 19: bias, distribution, stops
+    Mutation(
+        "floor-bias-from-projected-jacobian", "calib/analysis/estimator.py",
+        "    _, J = problem.data_jacobian(u, projected=False)\n    E = M[:nf",
+        "    _, J = problem.data_jacobian(u, projected=True)\n    E = M[:nf",
+        ("tests/test_terms_calibration.py::test_bias_response_is_the_refit_of_perturbed_readings",),
+        "the bias of a held term group computed as if the data did not see it: floor_bias_um "
+        "of every model with held groups (complete's held-out/floor back towards 1.4)"),
+    Mutation(
+        "chi-square-without-noncentrality", "calib/analysis/chisquare.py",
+        "    d = np.zeros_like(w) if noncentrality is None else np.asarray(noncentrality, float)",
+        "    d = np.zeros_like(w)",
+        ("tests/test_floor.py::test_weighted_chi_square_points",),
+        "the floor's predicted distribution ignores the bias's mean: floor_p05_um and "
+        "floor_p95_um of every model with term priors"),
+    Mutation(
+        "iteration-cap-counts-as-converged", "calib/solvers/result.py",
+        '    "iteration_cap": False,  # LM stopped at max_iterations',
+        '    "iteration_cap": True,  # LM stopped at max_iterations',
+        ("tests/test_calibrators.py::test_every_calibrator_says_why_it_stopped",),
+        "a fit stopped at its iteration cap reported as converged (converged, the reports' "
+        "and the CLI's flags)"),
 )

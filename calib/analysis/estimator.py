@@ -165,23 +165,31 @@ def _zero_artifacts(problem):
     return (np.zeros((len(problem.sphere_labels), 3)), np.zeros((len(problem.point_labels), 3)))
 
 
-def term_bias(problem, u: np.ndarray, joint_sigma: np.ndarray, M: np.ndarray | None = None,
-              cap: dict | None = None, length_sigma: float = 0.0,
-              rcond: float = RCOND) -> tuple[np.ndarray, np.ndarray] | None:
-    """The estimator's bias ``E d`` in the free parameters from the truth's term parameters
-    d_T ~ :func:`term_posterior` (sizes :func:`term_sizes` with ``cap``): (mean (n_free,),
-    covariance (n_free, n_free)) [SI]; None for a problem without term priors."""
-    if problem.priors is None:
-        return None
+def bias_response(problem, u: np.ndarray, M: np.ndarray | None = None,
+                  rcond: float = RCOND) -> tuple[np.ndarray, np.ndarray]:
+    """(term columns (k,), E (n_free, k) [SI per SI]): the fitted free parameters' error per
+    unit of the truth's departure in each free term parameter, ``E = M_d J - I`` with J the
+    data rows' Jacobian with every column (a held group's too: the truth still moves the
+    data along it, and the fit absorbs what it can)."""
     idx, _ = term_columns(problem)
-    if not idx.size:
-        return None
     M = estimator_map(problem, u, rcond) if M is None else M
     nf, s = problem.n_free, problem.column_scales
-    mean_t, cov_t = term_posterior(problem, u, joint_sigma, term_sizes(problem, cap),
-                                   length_sigma)
     _, J = problem.data_jacobian(u, projected=False)
     E = M[:nf, : problem.n_residuals] @ (J[:, idx] * s[idx])  # (nf, k) column units
     E[idx, np.arange(idx.size)] -= 1.0
-    E = E * s[:nf, None] / s[idx]  # SI: dx_i = s_i (E dz)_i, dz_j = d_j / s_j
+    return idx, E * s[:nf, None] / s[idx]  # SI: dx_i = s_i (E dz)_i, dz_j = d_j / s_j
+
+
+def term_bias(problem, u: np.ndarray, joint_sigma: np.ndarray, M: np.ndarray | None = None,
+              cap: dict | None = None, length_sigma: float = 0.0,
+              rcond: float = RCOND) -> tuple[np.ndarray, np.ndarray] | None:
+    """The estimator's bias ``E d`` in the free parameters (:func:`bias_response`) from the
+    truth's term parameters d_T ~ :func:`term_posterior` (sizes :func:`term_sizes` with
+    ``cap``): (mean (n_free,), covariance (n_free, n_free)) [SI]; None for a problem without
+    term priors."""
+    if problem.priors is None or not term_columns(problem)[0].size:
+        return None
+    mean_t, cov_t = term_posterior(problem, u, joint_sigma, term_sizes(problem, cap),
+                                   length_sigma)
+    _, E = bias_response(problem, u, M, rcond)
     return E @ mean_t, E @ cov_t @ E.T
