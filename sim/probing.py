@@ -245,7 +245,8 @@ class SimResult:
     def probes(self):
         from armcal.calib.io.data import ProbeData
 
-        return ProbeData(self.labels, self.measured, f"<simulated {self.world.scenario.name}>")
+        return ProbeData(self.labels, self.measured,
+                         f"{self.world.scenario.source}: simulated touches")
 
     def truth(self) -> dict:
         from .truth import truth_dict
@@ -263,7 +264,7 @@ def simulate_scenario(
     workers = scenario.workers if workers is None else int(workers)
     workers = max(1, min(workers, len(tasks)))
     bar = None
-    if progress:
+    if progress and sys.stderr.isatty():  # a bar on a terminal; a log gets only the lines
         from tqdm import tqdm
 
         bar = tqdm(

@@ -181,12 +181,19 @@ def test_encoder_systematic_error_inverts_and_quantises():
 
 @pytest.mark.parametrize("name", builtin_scenarios())
 def test_shipped_scenes_compile_and_step_without_warnings(name):
-    w = build_world(load_scenario(name))
+    from armcal.sim import ChainWorld
+    from armcal.sim import build_world as build_any_world
+
+    w = build_any_world(load_scenario(name))
     for spec in (w.spec(with_artifacts=True), w.nominal_spec(with_artifacts=True)):
         m = spec.compile()
         d = mujoco.MjData(m)
-        d.qpos[m.joint("d0").qposadr[0]] = 0.2
-        d.qpos[m.joint("theta3").qposadr[0]] = 1.0
+        if isinstance(w, ChainWorld):  # an arm file: every joint off its zero
+            for js, v in zip(w.arm.joints, w.arm.ranges.mean(1) + 0.3, strict=True):
+                d.qpos[m.joint(js.name).qposadr[0]] = v
+        else:
+            d.qpos[m.joint("d0").qposadr[0]] = 0.2
+            d.qpos[m.joint("theta3").qposadr[0]] = 1.0
         for _ in range(500):
             mujoco.mj_step(m, d)
         assert all(d.warning[i].number == 0 for i in range(len(d.warning))), name

@@ -37,6 +37,25 @@ def _metrics(d: Path) -> dict:
             for r in read_results(d / "results.jsonl")}
 
 
+def _applies(spec: str, arm: str) -> bool:
+    """Whether a model spec exists for a built-in arm (docs/arms.md): the paper arm's bases
+    include rpy+ and its terms no elastic one; an arm file's bases exclude rpy+."""
+    base, _, terms = spec.partition(":")
+    if arm == "paper_arm":
+        return "elastic" not in terms
+    return base != "rpy+"
+
+
+def _variant_arm(path: Path, d: dict, name: str) -> str:
+    v = d.get("variants", {}).get(name, {})
+    if "arm" in v:
+        return v["arm"]
+    base = v.get("base", d["base"])
+    p = path.parent / base if (path.parent / base).exists() else \
+        SUITES.parent / f"{base}.toml"
+    return tomllib.loads(p.read_text()).get("arm", "paper_arm")
+
+
 @pytest.mark.parametrize("path", sorted(SUITES.glob("*.toml")), ids=lambda p: p.stem)
 def test_builtin_suites_expand_with_stable_ids(path):
     a = load_suite(path)
@@ -44,10 +63,12 @@ def test_builtin_suites_expand_with_stable_ids(path):
     assert [c.case_id for c in a.cases] == [c.case_id for c in b.cases]
     assert len({c.case_id for c in a.cases}) == len(a.cases) > 0
     d = tomllib.loads(path.read_text())
-    n = len(d.get("seeds", [0])) * len(d.get("models", ["rpy"])) * len(d.get("methods", ["lm"]))
+    per = len(d.get("seeds", [0])) * len(d.get("methods", ["lm"]))
     for vals in d.get("grid", {}).values():
-        n *= len(vals)
-    n *= max(1, len(d.get("variants", {})))
+        per *= len(vals)
+    models = d.get("models", ["rpy"])
+    n = sum(per * sum(_applies(m, _variant_arm(path, d, v)) for m in models)
+            for v in (d.get("variants") or {"": {}}))
     assert len(a.cases) == n
 
 
@@ -101,7 +122,9 @@ def test_resume_after_a_killed_run(runs):
     d = base / "killed"
     d.mkdir()
     lines = (out["local1"] / "results.jsonl").read_text().splitlines()
-    # one finished case, then a line torn by the kill
+    # the manifest and checksums (written first), one finished case, then a torn line
+    for name in ("suite.json", "checksums.jsonl"):
+        (d / name).write_bytes((out["local1"] / name).read_bytes())
     (d / "results.jsonl").write_text(lines[0] + "\n" + lines[1][: len(lines[1]) // 2])
     s = run_suite(suite, d, workers=1, resume=True, progress=False)
     assert s["skipped"] == 1 and s["ran"] == len(suite.cases) - 1
@@ -170,27 +193,34 @@ def test_close_cancels_only_when_asked():
 
 
 def test_resume_of_a_run_made_before_the_schema_gained_keys(runs, tmp_path):
-    """suite.json of an older armcal (its scenarios lack keys the schema has gained since, at
-    their defaults): the same suite, the same dataset keys, so --resume goes on."""
+    """suite.json holds each scenario's non-default fields only, so a key the schema gains
+    later (at its default) leaves the manifest, its suite hash and the dataset keys as they
+    were and --resume goes on; a value that does differ changes the hash and is refused."""
     import shutil
 
+    from armcal.evaluation.runs.results import with_suite_hash
+
     suite, _, out = runs
+    stored = json.loads((out["local1"] / "suite.json").read_text())
+    assert "planner" not in stored["base_scenario"]  # a section at its defaults: not stored
+    # the same suite with defaults spelled out (what an older file may hold) is the same suite
+    spelled = dict(TINY, overrides={**TINY["overrides"], "planner": {"candidates": 24},
+                                    "errors": {"distribution": "normal"}})
+    same = suite_from_dict(spelled, "tiny.toml")
+    assert with_suite_hash(same.manifest())["suite_hash"] == stored["suite_hash"]
+    assert [c.dataset_key for c in same.cases] == [c.dataset_key for c in suite.cases]
     d = tmp_path / "older"
     shutil.copytree(out["local1"], d)
-    m = json.loads((d / "suite.json").read_text())
-    m["base_scenario"].pop("planner")               # a whole section at its defaults
-    m["base_scenario"]["encoder"].pop("graduation_harmonics")
-    m["base_scenario"]["errors"].pop("distribution")
-    (d / "suite.json").write_text(json.dumps(m))
     lines = (d / "results.jsonl").read_text().splitlines()
     (d / "results.jsonl").write_text(lines[0] + "\n")
-    s = run_suite(suite, d, workers=1, resume=True, progress=False)
+    s = run_suite(same, d, workers=1, resume=True, progress=False)
     assert s["skipped"] == 1 and s["ran"] == len(suite.cases) - 1
     assert _metrics(d) == _metrics(out["local1"])
-    m["base_scenario"]["encoder"]["read_noise_arcsec"] = 0.5  # a value that does differ
-    (d / "suite.json").write_text(json.dumps(m))
+    other = suite_from_dict(dict(TINY, overrides={**TINY["overrides"],
+                                                  "encoder": {"read_noise_arcsec": 0.5}}),
+                            "tiny.toml")
     with pytest.raises(ArmcalError, match="base_scenario"):
-        run_suite(suite, d, workers=1, resume=True, progress=False)
+        run_suite(other, d, workers=1, resume=True, progress=False)
 
 
 def test_cases_share_a_dataset_exactly_when_scenario_and_seed_do():

@@ -96,7 +96,11 @@ MUTATIONS: tuple[Mutation, ...] = (
         "the last graduation harmonic a scenario lists is silently not simulated"),
     Mutation(
         "heldout-truth-without-force", "evaluation/scoring/heldout.py",
+        "                          stream(world.seed, 81))\n"
+        "    readings = world.encoders.read(q_true, stream(world.seed, 80))\n"
         "    return readings, arm.tip(q_true, forces), forces",
+        "                          stream(world.seed, 81))\n"
+        "    readings = world.encoders.read(q_true, stream(world.seed, 80))\n"
         "    return readings, arm.tip(q_true), forces",
         ("tests/test_heldout.py",),
         "the held-out truth ignores the probe force (1.9 um RMS on complete)"),
@@ -268,7 +272,7 @@ MUTATIONS: tuple[Mutation, ...] = (
         "cases of different seeds share one dataset: every seed repeats the first"),
     Mutation(
         "hash-covers-defaults", "scenarios/schema.py",
-        '        if f.name == "source" or v == _default_of(f):',
+        '        if f.name == "source" or (v == _default_of(f) and not f.metadata.get("required")):',
         '        if f.name == "source":',
         ("tests/test_sim_scenario_config.py::test_hash_covers_only_what_differs_from_the_defaults",),
         "a key the schema gains with a default changes every dataset key (no resume)"),

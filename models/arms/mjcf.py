@@ -1,7 +1,8 @@
 """An MJCF as an arm: the body chain from the world to a site (``--tool-link`` names it).
 
-The file is first read and checked by :mod:`armcal.models.arms.xmlsafe` (size, no entities),
-then compiled by MuJoCo, whose compiled values are read: every body on the path from the
+The file and every file it names are read and checked by :mod:`armcal.models.arms.xmlsafe`
+(size, regular files, no entities), then compiled by MuJoCo from those bytes, whose compiled
+values are read: every body on the path from the
 world to the site's body (``pos``, ``quat``), its hinge and slide joints (anchor ``pos``,
 ``axis``, ``range`` -- ``[-pi, pi]`` for an unlimited hinge --, ``ref``), the site's pose, and
 the bodies' masses and centres of mass (MuJoCo's: an ``<inertial>``, or inferred from the
@@ -21,7 +22,7 @@ from armcal.calib.kinematics.arm import (
     xyz_rpy,
 )
 
-from .xmlsafe import read_xml
+from .xmlsafe import load_mjcf
 
 
 def _quat_matrix(q) -> np.ndarray:
@@ -42,15 +43,6 @@ def _translation(v) -> np.ndarray:
     T = np.eye(4)
     T[:3, 3] = v
     return T
-
-
-def _compile(path: str):
-    import mujoco
-
-    try:
-        return mujoco.MjModel.from_xml_path(str(path))
-    except Exception as e:  # mujoco raises ValueError with its parser's message
-        raise ArmcalError(f"{path}: not a loadable MJCF ({' '.join(str(e).split())})") from None
 
 
 def _site(m, tool_link: str | None, path: str) -> int:
@@ -89,10 +81,7 @@ def read_mjcf_arm(path, tool_link: str | None = None) -> ArmDescription:
     """The chain of the MJCF ``path`` from the world to site ``tool_link``."""
     import mujoco
 
-    xml = read_xml(path)
-    if xml.root.tag != "mujoco":
-        raise ArmcalError(f"{path}: not an MJCF (root element <{xml.root.tag}>)")
-    m = _compile(path)
+    m, xml = load_mjcf(path)  # the file and every file it names, read defensively
     site = _site(m, tool_link, str(path))
     bodies, b = [], int(m.site_bodyid[site])
     while b != 0:

@@ -51,16 +51,22 @@ def scene_inputs(dataset_path: str, n_postures: int = 4):
 
 
 def _scene(world, travel, joints_true, tips, labels, n_postures: int):
-    """:func:`scene_inputs` of a world and its touches: travel (N,) [m], ideal joints (N, 4),
+    """:func:`scene_inputs` of a world and its touches: travel (N,) [m], ideal joints (N, n),
     true probe centres (N, 3) [m], labels (N,)."""
     model = stage(world.spec(with_artifacts=True),
                   world.scenario.planner.table_z_mm * 1e-3).compile()
     n = len(tips)
     idx = np.unique(np.linspace(0, n - 1, max(1, n_postures)).round().astype(int))
-    postures = np.column_stack([np.asarray(travel)[idx], np.asarray(joints_true)[idx, 1:]])
+    chain = getattr(world, "chain", None)  # an arm file: its joints, true travel
+    if chain is None:
+        postures = np.column_stack([np.asarray(travel)[idx], np.asarray(joints_true)[idx, 1:]])
+        names = ("d0", "theta1", "theta2", "theta3")
+    else:
+        postures = np.asarray(joints_true)[idx] * world.travel_scales
+        names = chain.arm.joint_names
     title = (f"{world.scenario.name} (seed {world.seed}): {n} touches on "
              f"{len(set(labels))} targets; {len(idx)} touch postures")
-    return model, qposes_for(model, postures), np.asarray(tips), title
+    return model, qposes_for(model, postures, names), np.asarray(tips), title
 
 
 def scene_png(dataset_path: str, out, n_postures: int = 4, backend: str | None = None,
@@ -175,38 +181,46 @@ def identifiability_png(svals: dict, out, rcond: float = RCOND,
 
 
 # ------------------------------------------------------------------------- for the reports
-def heldout_maps(directory, records) -> dict:
+def _unchecked(path):
+    return path
+
+
+def heldout_maps(directory, records, checked=_unchecked) -> dict:
     """{'model/method': (true tips, errors)} pooled over the cases of ``records`` that have
-    ``DIR/heldout/<case_id>.csv``."""
+    ``DIR/heldout/<case_id>.csv`` (each read after ``checked(path)``, e.g. against the run's
+    checksums)."""
     pooled: dict = {}
     for r in records:
         p = heldout_path(directory, r["case_id"])
         if p.exists():
-            h = read_heldout_csv(p)
+            h = read_heldout_csv(checked(p))
             pooled.setdefault(f"{r['model']}/{r['method']}", []).append((h["true"], h["err"]))
     return {k: (np.vstack([a for a, _ in v]), np.concatenate([b for _, b in v]))
             for k, v in sorted(pooled.items())}
 
 
-def report_pictures(directory, records) -> list[tuple[str, str, str]]:
+def report_pictures(directory, records, checked=_unchecked) -> list[tuple[str, str, str]]:
     """Pictures of a suite folder for its report: [(title, file name, caption)].
 
     The scene and the identifiability picture use the first record's dataset; the error maps
-    pool ``DIR/heldout/*.csv`` per model/method (absent when the suite stored none).
+    pool ``DIR/heldout/*.csv`` per model/method (absent when the suite stored none). Every
+    file is read after ``checked(path)`` (the run's checksums, ``runs.readback``).
     """
     d = Path(directory)
     made = []
     ds = d / "datasets" / f"{records[0].get('dataset_key')}.mcap" if records else None
     if ds is not None and ds.exists():
+        checked(ds)
         done = scene_png(str(ds), d / "scene.png")
         made.append(("Scenario", "scene.png", f"Rendered with the {done.detail}; red dots: "
                      "touch points (true probe centres)."))
-        models = list(dict.fromkeys(r["model"] for r in records))
+        key = records[0].get("dataset_key")  # the models that ran on that dataset (its arm's)
+        models = list(dict.fromkeys(r["model"] for r in records if r.get("dataset_key") == key))
         ranks = identifiability_png(singular_values(str(ds), models), d / "identifiability.png")
         made.append(("Identifiability", "identifiability.png",
                      "Touches of dataset " + ds.stem + ": " + ", ".join(
                          f"{m} rank {k}" for m, k in ranks.items()) + "."))
-    maps = heldout_maps(d, records)
+    maps = heldout_maps(d, records, checked)
     if maps:
         error_map_png(maps, d / "error_maps.png")
         made.append(("Workspace error maps", "error_maps.png",

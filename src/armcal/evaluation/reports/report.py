@@ -11,16 +11,17 @@ import numpy as np
 
 from armcal.calib.errors import ArmcalError
 from armcal.calib.io.atomic import atomic_write_text
+from armcal.evaluation.reports.arms import arms_sections
 from armcal.evaluation.reports.figures import save_png
 from armcal.evaluation.reports.stats import (
     MIN_SEEDS_FOR_INTERVAL,
     mean_ci,
-    percentile_ci,
+    pooled_ratio,
     ratio_coverage,
 )
 from armcal.evaluation.reports.tables import axes_label, group, mean_sd_cell
 from armcal.evaluation.reports.terms import terms_sections
-from armcal.evaluation.runs.runner import read_manifest, read_results
+from armcal.evaluation.runs.readback import read_run
 
 #: metrics shown in the summary table: (key, header, format)
 TABLE = (
@@ -108,25 +109,6 @@ def summary_table(records) -> str:
         cells.append(", ".join(f"⚠ {n} {100 * v:.0f} %" for n, v in _weak(recs)) or "–")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def pooled_ratio(recs, n_resamples: int = 2000):
-    """The yardstick over seeds: RMS of the held-out errors / mean floor, with a 95 %
-    percentile-bootstrap interval (seeded; pairs resampled): (ratio, lo, hi, n)."""
-    pairs = [(r["heldout_rms_um"], r["floor_um"]) for r in recs
-             if r.get("floor_um") and r.get("heldout_rms_um") is not None]
-    if not pairs:
-        return math.nan, math.nan, math.nan, 0
-    h, f = np.array(pairs).T
-
-    def stat(h, f, axis=-1):
-        return np.sqrt(np.mean(h**2, axis=axis)) / np.mean(f, axis=axis)
-
-    ratio = float(stat(h, f))
-    if len(h) < 3 or np.ptp(h / f) == 0:
-        return ratio, math.nan, math.nan, len(h)
-    lo, hi = percentile_ci((h, f), stat, paired=True, n_resamples=n_resamples)
-    return ratio, lo, hi, len(h)
 
 
 def yardstick_table(records) -> str:
@@ -382,17 +364,15 @@ YARDSTICK = (
 
 
 def write_report(directory: str | Path) -> Path:
+    """Write ``DIR/report.md`` (and its pictures) from a run folder read back checked
+    (``runs.readback.read_run``: lines bound to suite.json, files against checksums.jsonl)."""
     d = Path(directory)
-    rpath = d / "results.jsonl"
-    if not rpath.exists():
-        raise ArmcalError(f"{d}: no results.jsonl (run `armcal suite run` first)")
-    records = read_results(rpath)
+    manifest, records, files = read_run(d)
     if not records:
-        raise ArmcalError(f"{rpath}: no results yet")
-    manifest = read_manifest(d) if (d / "suite.json").exists() else {}
+        raise ArmcalError(f"{d / 'results.jsonl'}: no results yet")
     ok = [r for r in records if r.get("status") == "ok"]
     failed = [r for r in records if r.get("status") != "ok"]
-    n_total = len(manifest.get("cases", [])) or len(records)
+    n_total = len(manifest["cases"])
     lines = [f"# Suite report: {manifest.get('suite', d.name)}", ""]
     if manifest.get("description"):
         lines += [manifest["description"], ""]
@@ -411,6 +391,7 @@ def write_report(directory: str | Path) -> Path:
         if iso:
             lines += ["## ISO tests", ""] + iso + [""]
         lines += terms_sections(ok, d)
+        lines += arms_sections(ok, manifest)
     if ok:
         from armcal.evaluation.reports.budget import BUDGET_NOTE, budget_plots, budget_table
 
@@ -422,7 +403,7 @@ def write_report(directory: str | Path) -> Path:
             lines += [f"## {title}", "", f"![{title}]({name})", ""]
         from armcal.evaluation.reports.pictures import report_pictures
 
-        for title, name, caption in report_pictures(d, ok):
+        for title, name, caption in report_pictures(d, ok, files.checked):
             lines += [f"## {title}", "", f"![{title}]({name})", "", caption, ""]
     if failed:
         lines += ["## Failed cases", "", "| case | error |", "|---|---|"]

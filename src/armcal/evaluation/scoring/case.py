@@ -31,7 +31,6 @@ stopped, docs/calibration.md), ``rank``, ``history``.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -42,7 +41,7 @@ from armcal.calib.analysis.floor import floor, floor_shares, param_covariance
 from armcal.calib.io.atomic import atomic_write_text
 from armcal.calib.io.data import ProbeData
 from armcal.calib.io.joints import read_joints_csv
-from armcal.calib.io.jsonfile import dumps
+from armcal.calib.io.jsonfile import dumps, read_json
 from armcal.calib.io.probes import read_probe_csv, write_probe_csv
 from armcal.calib.kinematics.convert import rpy_plus_from_rpy
 from armcal.calib.kinematics.parameters import from_file, select
@@ -52,6 +51,7 @@ from armcal.calib.problem.geometry import aligned_errors
 from armcal.calib.problem.residuals import Problem
 from armcal.calib.solvers.calibrators import calibrate
 from armcal.evaluation.runs.suite import Case, method_options
+from armcal.evaluation.scoring.arms import ISO_SKIPPED, case_arm, true_arm_parameters
 from armcal.evaluation.scoring.heldout import reading_sigma_of, user_forces
 from armcal.evaluation.scoring.heldout_errors import heldout_path, write_heldout_csv
 from armcal.evaluation.scoring.terms import case_nominal, extra_metrics, predict, term_caps
@@ -66,7 +66,7 @@ def prepare_dataset(scenario: Scenario, seed: int, base: str, heldout: int = 300
     from armcal.sim import simulate_scenario, write_dataset
 
     res = simulate_scenario(scenario, seed, workers=1)
-    if iso:
+    if iso and case_arm(scenario) is None:  # the ISO layout is the paper arm's
         data, arts, errors, layout = iso_touches(scenario, seed)
         layout["articulation_gap_deg"] = articulation_gap(data.joints, res.measured)
         write_probe_csv(base + ".iso.csv", data)
@@ -97,11 +97,11 @@ def _iso_metrics(model, params, base: str) -> dict:
     out = {f"iso_{k}": v for k, v in res["summary"].items()}
     skipped = [f"{s['label']} ({s['why']})" for s in res["skipped"]]
     if Path(base + ".iso-errors.json").exists():
-        skipped += sorted(json.loads(Path(base + ".iso-errors.json").read_text()))
+        skipped += sorted(read_json(base + ".iso-errors.json"))
     if skipped:
         out["iso_skipped"] = skipped
     if Path(base + ".iso-layout.json").exists():
-        layout = json.loads(Path(base + ".iso-layout.json").read_text())
+        layout = read_json(base + ".iso-layout.json")
         out["iso_clearance_mm"] = layout["closest_touch_to_calibration_mm"]
         out["iso_articulation_gap_deg"] = layout["articulation_gap_deg"]
     return out
@@ -165,8 +165,11 @@ def floor_metrics(problem: Problem, u: np.ndarray, scenario: Scenario, q_h,
     return out
 
 
-def _true_params(model_name: str, truth: dict, where: str) -> np.ndarray | None:
+def _true_params(model, truth: dict, where: str) -> np.ndarray | None:
     """The exact truth in the model's parameters, where the truth file gives it."""
+    model_name = model.name
+    if model.arm is not None:
+        return true_arm_parameters(model, truth, where)
     rpy = get_model("rpy").parameters
     if model_name == "rpy" and truth.get("rpy_exact"):
         return from_file(rpy, truth["parameters"], where)
@@ -191,12 +194,14 @@ def score_case(case: Case, dataset_path: str) -> dict:
     problem = res.problem  # as solved: the loads' reference at the solution, the terms' priors
     out = {"n_touches": len(ds), "n_lengths": len(problem.length_values),
            "train_rms_um": res.rms_um}
-    q_h, true_h, f_h = read_joints_csv(base + ".heldout.csv", true_tips=True, forces=True)
+    arm = problem.model.base.arm  # None: the paper arm
+    q_h, true_h, f_h = read_joints_csv(base + ".heldout.csv", true_tips=True, forces=True,
+                                       arm=arm)
     f_user = user_forces(problem.model, res.params, q_h, case.scenario)
     out.update(heldout_metrics(problem, res.params, q_h, true_h, f_h, f_user))
-    # per-point errors, for the report's workspace error maps (DIR/heldout/<case_id>.csv)
-    write_heldout_csv(heldout_path(Path(dataset_path).parents[1], case.case_id), q_h, true_h,
-                      predict(problem.model, res.params, q_h, f_user))
+    if arm is None:  # per-point errors, for the report's workspace error maps (1P3R)
+        write_heldout_csv(heldout_path(Path(dataset_path).parents[1], case.case_id), q_h,
+                          true_h, predict(problem.model, res.params, q_h, f_user))
     out.update({"calib_status": res.status, "converged": res.converged,
                 "fit_status": res.fit_status, "iterations": res.iterations,
                 "evaluations": res.evaluations, "rank": res.rank,
@@ -204,11 +209,13 @@ def score_case(case: Case, dataset_path: str) -> dict:
                 "calib_seconds": calib_seconds})
     out.update(floor_metrics(problem, res.u, case.scenario, q_h, out["heldout_rms_um"],
                              f_user))
-    truth = _true_params(problem.model.name, ds.truth, dataset_path)
+    truth = _true_params(problem.model, ds.truth, dataset_path)
     if truth is not None:
         out["param_error_id"] = param_error_id(problem, res.u, res.params - truth)
-    if case.score["iso"]:
+    if case.score["iso"] and arm is None:
         out.update(_iso_metrics(problem.model, res.params, base))
+    elif case.score["iso"]:
+        out["iso_skipped"] = list(ISO_SKIPPED)
     out.update(extra_metrics(case, problem.model, res, problem, base, ds.truth, problem.nominal,
                              method_options(case.calibrate, case.method)))
     return out
