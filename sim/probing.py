@@ -19,7 +19,7 @@ from . import plans
 from .planner import candidates
 from .postures import Posture, posture_configuration
 from .statics import ArmSolver, NotConverged
-from .world import World, build_world, stream
+from .world import World, build_world, probe_forces, stream
 
 
 @dataclass(frozen=True)
@@ -122,11 +122,12 @@ class Prober:
         self.solver.set_length_scales(s)
         self.scale = (1.0 + self.world.geometry.scale) * s[0]
 
-    def solve(self, target, normal, kind: str, q0, half_angle: float = 0.0):
+    def solve(self, target, normal, kind: str, q0, half_angle: float = 0.0, force=None):
         """The true arm's equilibrium touching ``target`` (probe-centre position of a round
-        ball) with the probe force along ``normal``; a ball form error moves the target by
-        the ball's radius error in the contact direction (models.ballform)."""
-        force = self.world.force * normal
+        ball) under ``force`` (3,) [N] (default: the probe force along ``normal``); a ball
+        form error moves the target by the ball's radius error in the contact direction
+        (models.ballform)."""
+        force = self.world.force * normal if force is None else force
         eq = self.solver.touch(target, force, q0)
         form = self.world.ball_form
         if form is None:
@@ -142,9 +143,12 @@ class Prober:
             eq = self.solver.touch(target + shift, force, eq.joints)
         return eq
 
-    def record(self, index, label, kind, eq, normal, rng, time: float = 0.0) -> TouchRecord:
-        """The touch's record: readings of its true joints with draws from ``rng``."""
+    def record(self, index, label, kind, eq, normal, rng, time: float = 0.0,
+               force=None) -> TouchRecord:
+        """The touch's record: readings of its true joints with draws from ``rng``; ``force``
+        (3,) [N] the touch's probe force (default: along ``normal``)."""
         w = self.world
+        force = w.force * normal if force is None else force
         joints_true = eq.joints.copy()
         joints_true[0] = eq.joints[0] / self.scale
         noise = w.encoders.draw_noise((), rng)
@@ -152,7 +156,7 @@ class Prober:
         rigid = self.solver.rigid_tip(eq.joints)
         approach = self.solver.approach(eq.joints, eq.compliance, normal)
         return TouchRecord(index, label, kind, measured, joints_true, float(eq.joints[0]),
-                           eq.tip, eq.tip - rigid, w.force * normal, normal, eq.iterations,
+                           eq.tip, eq.tip - rigid, force, normal, eq.iterations,
                            eq.compliance.copy(), noise, approach, time)
 
     def run(self, task: TouchTask) -> TouchRecord:
@@ -183,6 +187,7 @@ class Prober:
                 f"stylus within {np.degrees(task.max_shank):.0f} deg of the "
                 "normal; move the artifact or shrink its cap"
             )
+        force = probe_forces(w, task.normal, stream(w.seed, 4, task.placement, task.touch))[0]
         if w.thermal is not None:
             self.set_temperature(task.temperature)
         order = rng.permutation(len(cands))
@@ -190,13 +195,14 @@ class Prober:
             q0 = cands[k].copy()
             q0[0] *= self.scale  # nominal d0 as true travel
             try:
-                eq = self.solve(task.target, task.normal, task.kind, q0, task.half_angle)
+                eq = self.solve(task.target, task.normal, task.kind, q0, task.half_angle, force)
                 break
             except NotConverged:
                 continue
         else:
             raise ArmcalError(f"{where}: the true arm's IK did not converge")
-        return self.record(task.index, task.label, task.kind, eq, task.normal, rng, task.time)
+        return self.record(task.index, task.label, task.kind, eq, task.normal, rng, task.time,
+                           force)
 
 
 # ------------------------------------------------------------------- explicit plans (plan)
@@ -417,12 +423,13 @@ def touch_articulated(prober: Prober, target, normal, branch: int, d0: float,
     start = q0.copy()
     start[0] *= prober.scale  # nominal d0 as true travel
     try:
-        eq = prober.solve(target, normal, kind, start, _half_angle(w, label))
+        force = probe_forces(w, normal, rng)[0]
+        eq = prober.solve(target, normal, kind, start, _half_angle(w, label), force)
     except NotConverged:
         raise ArmcalError(f"{where}: the true arm's IK did not converge") from None
     if np.max(np.abs(eq.joints[1:] - q0[1:])) > 0.1:
         raise ArmcalError(f"{where}: the true arm's IK left the requested branch")
-    return prober.record(index, label, kind, eq, normal, rng)
+    return prober.record(index, label, kind, eq, normal, rng, force=force)
 
 
 def _half_angle(world: World, label: str) -> float:

@@ -71,7 +71,7 @@ def test_spectrum_has_its_own_stream_and_the_truth_records_it():
         assert max(eb.harmonics) == 32
     phys = json.loads(json.dumps(simulate_scenario(sc.replace(ONE_SPHERE), 3).truth()))
     assert max(phys["physical"]["encoders"]["angles"][0]["harmonics"]) == 32
-    assert phys["true_terms"]["model"] == "rpy+:compliance,encoder8"  # the highest term
+    assert phys["true_terms"]["model"] == "rpy+:compliance,encoder32"  # its highest order
 
 
 # -------------------------------------------------------------------------------- backlash

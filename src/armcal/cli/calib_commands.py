@@ -206,6 +206,8 @@ def result_to_calibration(res: CalibrationResult, problem: Problem, args, nomina
     fit = {
         "method": res.method,
         "status": res.status,
+        "converged": res.converged,
+        "fit_status": res.fit_status,
         "message": res.message,
         "rms_um": res.rms_um,
         "iterations": res.iterations,
@@ -285,11 +287,18 @@ def cmd_calibrate(args) -> int:
             what += (f", {len(problem.point_labels)} fixed points, "
                      f"{len(problem.length_values)} lengths, {len(problem.external_labels)} "
                      "external instruments")
+        how = "converged" if res.converged else f"NOT converged: {res.fit_status}"
         print(f"armcal calibrate: {problem.model.name}/{res.method} on {len(data)} touches, "
               f"{what}: f = {res.rms_um:.4f} um "
-              f"({res.status}, {res.iterations} iterations, "
+              f"({how}, {res.iterations} iterations, "
               f"{time.perf_counter() - started:.2f} s); rank {res.rank}/{res.n_unknowns}"
               f" -> {args.out}", file=sys.stderr)
+    if not res.converged:
+        print(f"armcal calibrate: warning: the fit did not converge ({res.fit_status}: "
+              f"{res.message}); its parameters are those of an unfinished fit (raise "
+              "--max-iterations, or see docs/calibration.md, 'Why a fit stopped')",
+              file=sys.stderr)
+    if verbose:
         if problem.model.base.name == "dh" and res.status == "max_iterations" and \
                 problem.model.arm is None:
             print("armcal calibrate: note: DH is singular where consecutive axes are parallel "

@@ -71,6 +71,7 @@ def cmd_suite(args) -> int:
                   dashboard=args.dashboard, retry_failed=args.retry_failed)
     print(f"armcal suite: {suite.name}: {s['cases']} cases, ran {s['ran']}, "
           f"skipped {s['skipped']} (already done); failed: {s['failed_total']}; "
+          f"not converged: {_unconverged(Path(args.out) / 'results.jsonl')}; "
           f"{s['seconds']:.1f} s; results in {Path(args.out) / 'results.jsonl'}",
           file=sys.stderr)
     if s["failed_total"]:
@@ -79,6 +80,21 @@ def cmd_suite(args) -> int:
               "--resume --retry-failed", file=sys.stderr)
         return EXIT_CASES_FAILED
     return 0
+
+
+def _unconverged(results) -> str:
+    """'0', or 'N (model/method k, ...)' for the ok cases whose fit did not converge."""
+    from armcal.evaluation.runs.runner import read_results
+
+    counts: dict = {}
+    for r in read_results(results):
+        if r.get("status") == "ok" and r.get("converged") is False:
+            key = f"{r['model']}/{r['method']}"
+            counts[key] = counts.get(key, 0) + 1
+    if not counts:
+        return "0"
+    return (f"{sum(counts.values())} ("
+            + ", ".join(f"{k} {c}" for k, c in sorted(counts.items())) + ")")
 
 
 def cmd_report(args) -> int:
@@ -123,6 +139,7 @@ def cmd_demo(args) -> int:
     report = write_report(d)
     ok = [r for r in read_results(d / "results.jsonl") if r.get("status") == "ok"]
     print(summary_table(ok))
-    print(f"\n{s['cases']} cases ({s['skipped']} already done), {s['failed_total']} failed; "
+    print(f"\n{s['cases']} cases ({s['skipped']} already done), {s['failed_total']} failed, "
+          f"not converged: {_unconverged(d / 'results.jsonl')}; "
           f"report: {report}")
     return 0 if s["failed_total"] == 0 else EXIT_CASES_FAILED

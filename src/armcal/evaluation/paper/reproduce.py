@@ -25,7 +25,7 @@ from .pictures import paper_pictures, picture_lines
 from .plan import Plan, full_plan, quick_plan
 from .plot import plot
 from .rules import check_entries
-from .stats import REPLICATES, Bootstrap
+from .stats import COVERAGE_SIMULATIONS, Intervals
 
 
 def _bar(plan: Plan, progress: bool):
@@ -46,7 +46,7 @@ def _meta(plan: Plan, res: dict, runs: Runs, seconds: float, load) -> dict:
             "load_at_start": list(load), "n_runs": len(recs),
             "worker_seconds": sum(res["task_seconds"]) + sum(res["data_seconds"].values()),
             "ga_seconds": sum(r["seconds"] for r in recs if r["method"] in ("ga", "nga")),
-            "data_seconds": res["data_seconds"], "replicates": REPLICATES,
+            "data_seconds": res["data_seconds"], "coverage_simulations": COVERAGE_SIMULATIONS,
             "source": first["source"], "rpy_exact": first["rpy_exact"]}
 
 
@@ -67,7 +67,7 @@ def reproduce_paper(out_dir, quick: bool = False, progress: bool = True, data_so
     if bar is not None:
         bar.close()
     runs = Runs(res["records"], res["info"], plan.datasets, plan.ga_seeds, plan.seed)
-    boot = Bootstrap(runs.n, runs.s)
+    boot = Intervals(runs.n, runs.s)
     verdicts_text = dumps(claims.verdicts(runs, boot))
     verdicts = json.loads(verdicts_text)  # the report says what the file says
     check_entries(verdicts, str(out / "verdicts.json"))  # the contract, before anything is written

@@ -14,14 +14,19 @@ writes, atomically, next to each other:
   ``armcal iso`` reads from a real arm.
 
 Per case, :func:`score_case` calibrates the dataset and reports (µm unless named otherwise):
-``train_rms_um`` (the paper's f), ``heldout_rms_um`` / ``heldout_max_um`` (3D error after the
-best rigid alignment), ``uncalibrated_rms_um`` (the nominal model, same measure),
-``floor_um`` = hypot(``floor_param_um``, ``floor_reading_um``) (the floor,
-``docs/calibration.md``) and ``floor_ratio``, ``floor_share_scale`` / ``floor_share_tilt``
-(share of the parameter term due to the column's scale / tilt directions), ``param_error_id``
+``train_rms_um`` (the paper's f), ``n_lengths`` (calibrated lengths in the data),
+``heldout_rms_um`` / ``heldout_max_um`` (3D error after the best rigid alignment; a
+compliance model predicts with the force a user knows, the trigger force along the stylus),
+``heldout_true_force_rms_um`` (the same with the true force vector), ``uncalibrated_rms_um``
+(the nominal model, same measure), ``floor_um`` (the floor, ``docs/calibration.md``: the root
+sum of squares of ``floor_param_um``, ``floor_bias_um`` and ``floor_reading_um``; its
+predicted 5 % / 95 % points ``floor_p05_um`` / ``floor_p95_um``) and ``floor_ratio``,
+``floor_share_scale`` / ``floor_share_tilt`` (share of the parameter term due to the column's
+scale / tilt directions), ``param_error_id``
 (RPY/rpy+ with exact truth: norm of the parameter error projected on the identifiable
 subspace, column units mrad and mm), ISO figures ``iso_*``, and the calibrator's
-``iterations``, ``evaluations``, ``calib_status``, ``rank``, ``history``, and
+``iterations``, ``evaluations``, ``calib_status``, ``converged`` and ``fit_status`` (why it
+stopped, docs/calibration.md), ``rank``, ``history``, and
 ``diagnostics``: what the user sees without the truth (:mod:`armcal.calib.analysis.diagnostics`,
 with the noise the dataset records and its exact calibrated lengths): ``warnings``, which
 families ``fired``, each family's smallest p-value ``min_p``, ``rms_ratio`` and ``dof``.
@@ -51,9 +56,9 @@ from armcal.calib.problem.residuals import Problem
 from armcal.calib.solvers.calibrators import calibrate
 from armcal.evaluation.runs.suite import Case, method_options
 from armcal.evaluation.scoring.arms import ISO_SKIPPED, case_arm, true_arm_parameters
-from armcal.evaluation.scoring.heldout import reading_sigma_of
+from armcal.evaluation.scoring.heldout import reading_sigma_of, user_forces
 from armcal.evaluation.scoring.heldout_errors import heldout_path, write_heldout_csv
-from armcal.evaluation.scoring.terms import case_nominal, extra_metrics, predict
+from armcal.evaluation.scoring.terms import case_nominal, extra_metrics, predict, term_caps
 from armcal.scenarios.schema import Scenario
 
 
@@ -122,30 +127,43 @@ def _case_problem(case: Case, ds, dataset_path: str) -> Problem:
     return Problem(model, data, arts, x0, free)
 
 
-def heldout_metrics(problem: Problem, params: np.ndarray, q_h, true_h, f_h) -> dict:
+def heldout_metrics(problem: Problem, params: np.ndarray, q_h, true_h, f_h,
+                    f_user=None) -> dict:
     """Held-out error of the calibrated and of the nominal model [um] at joints q_h (N, 4)
-    whose true probe centres under the probe forces f_h (N, 3) [N] are true_h (N, 3) [m]."""
+    whose true probe centres under the probe forces f_h (N, 3) [N] are true_h (N, 3) [m]:
+    ``heldout_*`` predicted with the forces a user knows (``f_user``,
+    :func:`armcal.evaluation.scoring.heldout.user_forces`; default the true ones),
+    ``heldout_true_force_rms_um`` with the true ones (the same for models without a
+    compliance term)."""
     model = problem.model
-    err = aligned_errors(predict(model, params, q_h, f_h), true_h)
-    err0 = aligned_errors(predict(model, problem.nominal, q_h, f_h), true_h)
+    f_user = f_h if f_user is None else f_user
+    err = aligned_errors(predict(model, params, q_h, f_user), true_h)
+    err_t = aligned_errors(predict(model, params, q_h, f_h), true_h)
+    err0 = aligned_errors(predict(model, problem.nominal, q_h, f_user), true_h)
     return {"heldout_rms_um": float(np.sqrt(np.mean(err**2)) * 1e6),
             "heldout_max_um": float(err.max() * 1e6),
+            "heldout_true_force_rms_um": float(np.sqrt(np.mean(err_t**2)) * 1e6),
             "uncalibrated_rms_um": float(np.sqrt(np.mean(err0**2)) * 1e6)}
 
 
 def floor_metrics(problem: Problem, u: np.ndarray, scenario: Scenario, q_h,
-                   heldout_rms_um: float) -> dict:
-    """The floor at the held-out joints (its two terms), the ratio to it, and the share of
-    the parameter term due to the model's column scale / tilt directions."""
+                  heldout_rms_um: float, f_h=None) -> dict:
+    """The floor at the held-out joints (its terms and predicted 5 % / 95 % points), the
+    ratio to it, and the share of the parameter term due to the model's column scale / tilt
+    directions. f_h (N, 3) [N]: the probe forces the held-out points are predicted with."""
     js = reading_sigma_of(scenario)
     if not np.any(js > 0):
         return {}
     # the simulated artifacts are exact: calibrated lengths carry no error
     cov = param_covariance(problem, u, js, length_sigma=0.0)
-    fl = floor(problem, u, q_h, "heldout", joint_sigma=js, cov=cov)
+    caps = term_caps(scenario, getattr(problem.model, "harmonics", 0))
+    fl = floor(problem, u, q_h, "heldout", joint_sigma=js, cov=cov, forces=f_h, term_cap=caps)
     out = {"floor_um": fl.total_um, "floor_param_um": fl.param_um,
            "floor_reading_um": fl.reading_um,
-           "floor_ratio": heldout_rms_um / fl.total_um if fl.total_um > 0 else None}
+           "floor_ratio": heldout_rms_um / fl.total_um if fl.total_um > 0 else None,
+           "floor_p05_um": fl.p05_um, "floor_p95_um": fl.p95_um}
+    if problem.priors is not None:
+        out["floor_bias_um"] = fl.bias_um
     for group, share in floor_shares(problem, u, q_h, cov).items():
         out[f"floor_share_{group}"] = share
     return out
@@ -190,19 +208,23 @@ def score_case(case: Case, dataset_path: str) -> dict:
     res = calibrate(problem, case.method, seed=case.seed, **options)
     calib_seconds = time.perf_counter() - t
     problem = res.problem  # as solved: the loads' reference at the solution, the terms' priors
-    out = {"n_touches": len(ds), "train_rms_um": res.rms_um}
+    out = {"n_touches": len(ds), "n_lengths": len(problem.length_values),
+           "train_rms_um": res.rms_um}
     arm = problem.model.base.arm  # None: the paper arm
     q_h, true_h, f_h = read_joints_csv(base + ".heldout.csv", true_tips=True, forces=True,
                                        arm=arm)
-    out.update(heldout_metrics(problem, res.params, q_h, true_h, f_h))
+    f_user = user_forces(problem.model, res.params, q_h, case.scenario)
+    out.update(heldout_metrics(problem, res.params, q_h, true_h, f_h, f_user))
     if arm is None:  # per-point errors, for the report's workspace error maps (1P3R)
         write_heldout_csv(heldout_path(Path(dataset_path).parents[1], case.case_id), q_h,
-                          true_h, predict(problem.model, res.params, q_h, f_h))
-    out.update({"calib_status": res.status, "iterations": res.iterations,
+                          true_h, predict(problem.model, res.params, q_h, f_user))
+    out.update({"calib_status": res.status, "converged": res.converged,
+                "fit_status": res.fit_status, "iterations": res.iterations,
                 "evaluations": res.evaluations, "rank": res.rank,
                 "n_unknowns": res.n_unknowns, "history": _downsample(res.history),
                 "calib_seconds": calib_seconds})
-    out.update(floor_metrics(problem, res.u, case.scenario, q_h, out["heldout_rms_um"]))
+    out.update(floor_metrics(problem, res.u, case.scenario, q_h, out["heldout_rms_um"],
+                             f_user))
     out["diagnostics"] = case_diagnostics(problem, res.u, case.scenario)
     truth = _true_params(problem.model, ds.truth, dataset_path)
     if truth is not None:

@@ -10,6 +10,9 @@ Per point (``docs/suites.md``, "Held-out set"):
   roughly against the stylus), stream ``(seed, 79)``; the force on the probe is
   ``probe.force_n`` along it (the scenario's trigger force; zero force: gravity only);
 - truth: the probe centre of the true arm in static equilibrium under gravity and that load;
+- scoring: a compliance model predicts each point with the force a user knows
+  (:func:`user_forces`: the nominal trigger force along the stylus), ``heldout_rms_um``; with
+  the true force, ``heldout_true_force_rms_um``;
 - readings: the scenario's encoders (systematic errors, read noise and quantisation), stream
   ``(seed, 80)``: the random part is the floor's reading term. With joint play (scenario
   section ``backlash``) the points are probed in their order, each approached along its
@@ -56,8 +59,10 @@ def heldout_set(world, n: int):
     q_true = arm.random_joints(n, stream(world.seed, 77))
     u = world.nominal_arm().points(q_true)[4]  # stylus direction, joint 3 -> tip
     cap = np.radians(world.scenario.probe.max_shank_angle_deg)
+    from armcal.sim.world import probe_forces
+
     normals = probing_normals(-u, cap, stream(world.seed, 79))
-    forces = world.force * normals
+    forces = probe_forces(world, normals, stream(world.seed, 81))
     if world.play is None:
         readings = world.encoders.read(q_true, stream(world.seed, 80))
     else:
@@ -73,6 +78,20 @@ def played_readings(world, arm, q_true, normals, rng) -> np.ndarray:
     approach = arm.approach(q_true, normals)
     offsets = world.play.offsets(touch_paths(q_true, approach, world.play.approach))
     return world.encoders.read_with(q_true + offsets, noise)
+
+
+def user_forces(model, params: np.ndarray, joints: np.ndarray, scenario: Scenario):
+    """(N, 3) [N] the probe force a user knows at each held-out point: the scenario's
+    nominal trigger force ``probe.force_n`` along the stylus of the calibrated geometry at
+    the readings ``joints`` (a hard probe has no force sensor, and the touched surface's
+    normal is not known; the true normal lies within ``probe.max_shank_angle_deg`` of it).
+    None for a model without a compliance term (it does not see the load)."""
+    if not getattr(model, "compliance", False):
+        return None
+    from armcal.calib.terms.compliance import stylus_directions
+
+    force = float(scenario.probe.force_n)
+    return force * stylus_directions(model.base, params, np.asarray(joints, float))
 
 
 def heldout_set_chain(world, n: int):

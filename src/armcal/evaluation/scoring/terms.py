@@ -76,6 +76,41 @@ def case_nominal(spec: str, scenario: Scenario | None):
     return nominal_for_spec(spec, loads, scenario.arm)
 
 
+def term_caps(scenario: Scenario, harmonics: int) -> dict:
+    """{term group: SI} the documented prior range of each term group of the calibration
+    (``models.nominal.tolerances`` of the scenario's arm, one sd): a harmonic coefficient
+    the eccentricity (k = 1) or graduation amplitude / sqrt 2, the column scale, a
+    compliance -- the most the floor gives a group the data leave open
+    (docs/calibration.md, "The floor"). An arm file without a ``[tolerances]`` table (the
+    built-in arm files, any URDF or MJCF): no caps (each group at the size the data leave
+    open)."""
+    from armcal.evaluation.scoring.arms import is_arm_file
+    from armcal.models.nominal import tolerances
+
+    if is_arm_file(scenario) and not has_tolerances(scenario.arm):
+        return {}
+    t = tolerances(scenario.arm)
+    caps = {"encoder.scale": t["column_scale_ppm"] * 1e-6,
+            "compliance": t["compliance_urad_per_n_m"] * 1e-6}
+    for k in range(1, harmonics + 1):
+        amp = t["encoder_eccentricity_arcsec" if k == 1 else "encoder_graduation_arcsec"]
+        caps[f"encoder.harmonic{k}"] = amp * ARCSEC / np.sqrt(2)
+    return caps
+
+
+def has_tolerances(arm: str) -> bool:
+    """True when the arm data file ``arm`` (a name in models/data or a TOML path) has a
+    ``[tolerances]`` table."""
+    import tomllib
+
+    from armcal.models.chain.physics import arm_path
+
+    path = arm_path(arm)
+    if path.suffix.lower() != ".toml":
+        return False
+    return isinstance(tomllib.loads(path.read_text()).get("tolerances"), dict)
+
+
 def _rms(e) -> float:
     return float(np.sqrt(np.mean(np.asarray(e) ** 2)) * 1e6)
 
