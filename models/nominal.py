@@ -54,13 +54,24 @@ TOLERANCE_KEYS = ("frame_angle_deg", "frame_length_mm", "joint_zero_deg", "colum
                   "encoder_graduation_arcsec", "compliance_urad_per_n_m")
 
 
+def _arm_data_path(arm: Path | str) -> Path:
+    return Path(arm) if str(arm).endswith(".toml") else DATA / f"{arm}.toml"
+
+
+def has_tolerances(arm: Path | str = PAPER_ARM) -> bool:
+    """Whether the arm data file (or built-in arm name) has a ``[tolerances]`` table (a URDF
+    or MJCF arm has none)."""
+    path = _arm_data_path(arm)
+    return path.suffix == ".toml" and path.is_file() and "tolerances" in _load(str(path))
+
+
 def tolerances(arm: Path | str = PAPER_ARM) -> dict:
     """The arm's ``[tolerances]`` {key: value in the key's unit} (one standard deviation:
     how far an arm of this design departs from its nominal before calibration); ``arm``: an
     arm data file or the name of one in ``models/data`` (a scenario's ``arm``)."""
     from armcal.calib.errors import ArmcalError
 
-    path = Path(arm) if str(arm).endswith(".toml") else DATA / f"{arm}.toml"
+    path = _arm_data_path(arm)
     t = _load(str(path)).get("tolerances")
     if not isinstance(t, dict):
         raise ArmcalError(f"{path}: no [tolerances] table (keys: {', '.join(TOLERANCE_KEYS)})")

@@ -92,3 +92,19 @@ def test_simulate_export_calibrate_an_arm_file_through_the_cli(tmp_path, capsys)
                  "--out", str(tmp_path / "x.json")]) == 2
     assert "not with --arm ur5e" in capsys.readouterr().err
     assert not (tmp_path / "x.json").exists()
+
+
+def test_an_arm_file_case_runs_through_the_suite_and_sits_near_its_floor(tmp_path):
+    """One 7-axis case end to end (simulate, calibrate, score): ok, converged, a floor (the
+    arm file has no [tolerances]: its term groups are not capped) and the held-out error
+    within a factor 3 of it -- a scoring path that breaks on arm files fails here."""
+    from armcal.evaluation.runs.runner import read_results, run_suite
+
+    d = {"name": "one-arm", "base": "aacmm7", "seeds": [5], "models": ["rpy", "rpy:elastic"],
+         "methods": ["lm"]}
+    run_suite(suite_from_dict(d, "one-arm.toml"), tmp_path / "run", workers=1, progress=False)
+    recs = read_results(tmp_path / "run" / "results.jsonl")
+    assert [r["status"] for r in recs] == ["ok", "ok"], [r.get("error") for r in recs]
+    for r in recs:
+        assert r["converged"] and r["floor_um"] > 0
+        assert 1 / 3 < r["heldout_rms_um"] / r["floor_um"] < 3, r

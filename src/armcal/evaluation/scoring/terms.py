@@ -81,9 +81,13 @@ def term_caps(scenario: Scenario, harmonics: int) -> dict:
     (``models.nominal.tolerances`` of the scenario's arm, one sd): a harmonic coefficient
     the eccentricity (k = 1) or graduation amplitude / sqrt 2, the column scale, a
     compliance -- the most the floor gives a group the data leave open
-    (docs/calibration.md, "The floor")."""
-    from armcal.models.nominal import tolerances
+    (docs/calibration.md, "The floor"). An arm file without a ``[tolerances]`` table
+    (the built-in 6- and 7-axis arms, the Panda) caps nothing: its groups keep the size the
+    data leave open (``TermPriors.tau_upper``)."""
+    from armcal.models.nominal import has_tolerances, tolerances
 
+    if not has_tolerances(scenario.arm):
+        return {}
     t = tolerances(scenario.arm)
     caps = {"encoder.scale": t["column_scale_ppm"] * 1e-6,
             "compliance": t["compliance_urad_per_n_m"] * 1e-6}
