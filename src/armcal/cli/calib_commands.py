@@ -149,22 +149,8 @@ def _noise(args, option: str, arm=None) -> np.ndarray | None:
 
 def result_to_calibration(res: CalibrationResult, problem: Problem, args, nominal_src: str,
                           extra_fit: dict | None = None) -> Calibration:
-    fit = {
-        "method": res.method,
-        "status": res.status,
-        "message": res.message,
-        "rms_um": res.rms_um,
-        "iterations": res.iterations,
-        "evaluations": res.evaluations,
-        "seconds": res.seconds,
-        "rank": res.rank,
-        "n_unknowns": res.n_unknowns,
-        "n_touches": len(problem.data),
-        "free": [n for n, f in zip(problem.model.names, problem.free, strict=True) if f],
-        "loss": getattr(args, "loss", "linear"),
-        "history": [{k: v for k, v in h.items()} for h in res.history],
-    }
-    fit.update(extra_fit or {})
+    from armcal.calib.analysis.summary import calibration_from_result
+
     prov = {
         "armcal_version": __version__,
         "input": str(args.probes),
@@ -176,10 +162,10 @@ def result_to_calibration(res: CalibrationResult, problem: Problem, args, nomina
     if getattr(args, "artifacts", None):
         prov["artifacts"] = str(args.artifacts)
         prov["artifacts_sha256"] = file_sha256(args.artifacts)
-    fit.update({k: v for k, v in res.extra.items() if k == "term_priors"})
-    return Calibration(problem.model, res.params, res.centres, res.radii, res.points, fit, prov,
-                       res.covariance, loads=getattr(args, "loads", None),
-                       registrations=res.registrations)
+    ranges = arm_ranges(getattr(args, "arm_description", None))
+    return calibration_from_result(res, problem, ranges, prov,
+                                   loss=getattr(args, "loss", "linear"),
+                                   loads=getattr(args, "loads", None), extra_fit=extra_fit)
 
 
 def parse_options(items: list[str]) -> dict:
@@ -239,13 +225,37 @@ def cmd_calibrate(args) -> int:
                   "(joints 1-2 of this arm; the column and joint 1 are coaxial): a small tilt "
                   "needs a huge d, so the fit crawls. `--model mdh` (Hayati) or `rpy` do not "
                   "have this problem.", file=sys.stderr)
-        if res.rank < res.n_unknowns:
-            print(f"armcal calibrate: note: {res.n_unknowns - res.rank} direction(s) of the "
-                  "unknowns are not identifiable from these touches: the data do not "
-                  "determine the parameters along them (LM leaves them at the start values). "
-                  "`armcal identify` lists them.",
-                  file=sys.stderr)
+        for line in calibration_lines(cal):
+            print(f"armcal calibrate: {line}", file=sys.stderr)
     return 0
+
+
+def calibration_lines(cal: Calibration) -> list[str]:
+    """What a calibration determines, in lines: the point uncertainty over the workspace,
+    the frame of its tips, the identifiable combinations (never per-parameter sigmas)."""
+    out = []
+    pu = cal.extra.get("point_uncertainty_um")
+    frame = cal.extra.get("frame", {})
+    if pu:
+        rn = pu["reading_noise"]
+        noise = ", ".join(f"{rn[k]:.3g} {u}" for k, u in (("revolute_arcsec", "arcsec"),
+                                                         ("prismatic_um", "um")) if k in rn)
+        out.append(f"point uncertainty over the workspace: rms {pu['rms']:.3g} um, p95 "
+                   f"{pu['p95']:.3g} um (calibration {pu['parameters_rms']:.3g} um rms, "
+                   f"reading noise {noise}, {rn['source']})")
+    if frame:
+        out.append(f"tips are in the calibration frame, defined up to "
+                   f"{frame['defined_up_to']}; uncertainties are "
+                   f"{frame['uncertainty'].split(':')[0]} (docs/calibration.md, 'The "
+                   "calibration frame')")
+    ident = cal.extra.get("identifiability", {})
+    if ident.get("combinations") is not None and ident["rank"] < ident["n_unknowns"]:
+        n_free = len(cal.fit.get("free", [])) or cal.model.n_params
+        out.append(f"the data determine {len(ident['combinations'])} combinations of the "
+                   f"{n_free} free parameters (a parameter's own sigma means nothing where "
+                   f"it is not identifiable); {ident['n_unknowns'] - ident['rank']} "
+                   "direction(s) held at nominal: `armcal identify` lists them")
+    return out
 
 
 def _floor_inputs(args, problem: Problem):
