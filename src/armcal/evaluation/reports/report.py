@@ -11,8 +11,9 @@ import numpy as np
 
 from armcal.calib.errors import ArmcalError
 from armcal.calib.io.atomic import atomic_write_text
+from armcal.evaluation.reports.arms import arms_sections
 from armcal.evaluation.reports.figures import save_png
-from armcal.evaluation.reports.stats import mean_ci, percentile_ci
+from armcal.evaluation.reports.stats import mean_ci, pooled_ratio
 from armcal.evaluation.reports.tables import axes_label, group, mean_sd_cell
 from armcal.evaluation.reports.terms import terms_sections
 from armcal.evaluation.runs.readback import read_run
@@ -76,25 +77,6 @@ def summary_table(records) -> str:
         cells.append(", ".join(f"⚠ {n} {100 * v:.0f} %" for n, v in _weak(recs)) or "–")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def pooled_ratio(recs, n_resamples: int = 2000):
-    """The yardstick over seeds: RMS of the held-out errors / mean floor, with a 95 %
-    percentile-bootstrap interval (seeded; pairs resampled): (ratio, lo, hi, n)."""
-    pairs = [(r["heldout_rms_um"], r["floor_um"]) for r in recs
-             if r.get("floor_um") and r.get("heldout_rms_um") is not None]
-    if not pairs:
-        return math.nan, math.nan, math.nan, 0
-    h, f = np.array(pairs).T
-
-    def stat(h, f, axis=-1):
-        return np.sqrt(np.mean(h**2, axis=axis)) / np.mean(f, axis=axis)
-
-    ratio = float(stat(h, f))
-    if len(h) < 3 or np.ptp(h / f) == 0:
-        return ratio, math.nan, math.nan, len(h)
-    lo, hi = percentile_ci((h, f), stat, paired=True, n_resamples=n_resamples)
-    return ratio, lo, hi, len(h)
 
 
 def yardstick_table(records) -> str:
@@ -317,6 +299,7 @@ def write_report(directory: str | Path) -> Path:
         if iso:
             lines += ["## ISO tests", ""] + iso + [""]
         lines += terms_sections(ok, d)
+        lines += arms_sections(ok, manifest)
     if ok:
         from armcal.evaluation.reports.budget import BUDGET_NOTE, budget_plots, budget_table
 

@@ -31,3 +31,22 @@ def percentile_ci(samples: tuple, statistic, paired: bool, n_resamples: int = 20
                    n_resamples=n_resamples, method="percentile",
                    rng=np.random.default_rng(0)).confidence_interval
     return float(ci.low), float(ci.high)
+
+
+def pooled_ratio(recs, n_resamples: int = 2000):
+    """The yardstick over seeds: RMS of the held-out errors / mean floor, with a 95 %
+    percentile-bootstrap interval (seeded; pairs resampled): (ratio, lo, hi, n)."""
+    pairs = [(r["heldout_rms_um"], r["floor_um"]) for r in recs
+             if r.get("floor_um") and r.get("heldout_rms_um") is not None]
+    if not pairs:
+        return math.nan, math.nan, math.nan, 0
+    h, f = np.array(pairs).T
+
+    def stat(h, f, axis=-1):
+        return np.sqrt(np.mean(h**2, axis=axis)) / np.mean(f, axis=axis)
+
+    ratio = float(stat(h, f))
+    if len(h) < 3 or np.ptp(h / f) == 0:
+        return ratio, math.nan, math.nan, len(h)
+    lo, hi = percentile_ci((h, f), stat, paired=True, n_resamples=n_resamples)
+    return ratio, lo, hi, len(h)
