@@ -59,8 +59,11 @@ def rigid_generators(tips: np.ndarray) -> np.ndarray:
     return G
 
 
-def _jacobian(model, params, joints):
-    """(tips (N, 3), dP/dp (N, 3, P)); a model with a compliance term at zero probe force."""
+def _jacobian(model, params, joints, forces=None):
+    """(tips (N, 3), dP/dp (N, 3, P)); a model with a compliance term under the probe
+    ``forces`` (N, 3) [N] (None: zero force)."""
+    if forces is not None and model.compliance:
+        return model.jacobian_params(params, joints, forces=forces)
     return model.jacobian_params(params, joints)
 
 
@@ -73,12 +76,14 @@ def alignment_map(model, params: np.ndarray, ref: np.ndarray) -> np.ndarray:
 
 
 def aligned_covariances(model, params: np.ndarray, cov: np.ndarray, joints: np.ndarray,
-                        ref: np.ndarray, joint_sigma: np.ndarray | None = None) -> np.ndarray:
+                        ref: np.ndarray | None, joint_sigma: np.ndarray | None = None,
+                        forces: np.ndarray | None = None) -> np.ndarray:
     """(N, 3, 3) [m^2]: covariance of the error of each tip at ``joints`` (N, n_joints) after
-    the best rigid alignment over ``ref``, from the parameter covariance ``cov`` (P, P) [SI]
-    and, when given, the point's own reading noise ``joint_sigma`` (n_joints,) [SI]."""
-    tips, J = _jacobian(model, params, joints)
-    A = J - rigid_generators(tips) @ alignment_map(model, params, ref)
+    the best rigid alignment over ``ref`` (None: no alignment, the absolute error), from the
+    parameter covariance ``cov`` (P, P) [SI] and, when given, the point's own reading noise
+    ``joint_sigma`` (n_joints,) [SI]; under the probe ``forces`` (N, 3) [N] when given."""
+    tips, J = _jacobian(model, params, joints, forces)
+    A = J if ref is None else J - rigid_generators(tips) @ alignment_map(model, params, ref)
     w, E = np.linalg.eigh(0.5 * (cov + cov.T))
     L = A @ (E * np.sqrt(np.maximum(w, 0.0)))  # (N, 3, P)
     C = np.einsum("nip,njp->nij", L, L)

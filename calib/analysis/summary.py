@@ -152,3 +152,36 @@ def calibration_from_result(res, problem, ranges: np.ndarray, provenance: dict, 
     return Calibration(problem.model, res.params, res.centres, res.radii, res.points, fit,
                        provenance, res.covariance, extra=extra, loads=loads,
                        registrations=res.registrations)
+
+
+def reference_ranges(frame: dict, kinds, source: str) -> np.ndarray:
+    """(n_joints, 2) SI: the joint ranges of a calibration file's reference workspace
+    (``frame.reference_workspace.joint_ranges``, file units: mm | rad); ArmcalError naming
+    the field when it is not a pair of finite numbers per joint."""
+    from ..errors import ArmcalError
+
+    where = f"{source}: frame.reference_workspace.joint_ranges"
+    try:
+        r = np.asarray(frame["reference_workspace"]["joint_ranges"], dtype=float)
+    except (KeyError, TypeError, ValueError):
+        raise ArmcalError(f"{where}: expected one [low, high] pair per joint") from None
+    if r.shape != (len(kinds), 2) or not np.all(np.isfinite(r)) or np.any(r[:, 0] >= r[:, 1]):
+        raise ArmcalError(f"{where}: expected {len(kinds)} [low, high] pairs with low < high")
+    return r / joint_factors(kinds)[:, None]
+
+
+def frame_is_relative(frame: dict) -> bool:
+    """Whether a calibration file's tips are defined only up to rigid motions of the whole
+    arm (then its uncertainties are relative); a file without ``frame``: True (no fit of
+    touches on artifacts at unknown places fixes the base frame)."""
+    return int(frame.get("undetermined_rigid_motions", 6)) > 0
+
+
+def frame_sentence(frame: dict) -> str:
+    """One line saying which frame a calibration's tips are in."""
+    if not frame:
+        return ("tips are in the arm's nominal base frame as the fit's gauge choice realises "
+                "it (this file predates frame records: defined up to a rigid motion)")
+    return (f"tips are in the calibration frame, defined up to "
+            f"{frame.get('defined_up_to', 'a rigid motion of the whole arm')}; fixed by "
+            f"{frame.get('fixed_by', 'the gauge choice')}")

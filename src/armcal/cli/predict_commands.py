@@ -35,17 +35,6 @@ def check_covariance(cov: np.ndarray, source: str) -> None:
                           "meaningful uncertainty can be given")
 
 
-def tip_sigma(J: np.ndarray, cov: np.ndarray, source: str) -> np.ndarray:
-    """Per-axis standard deviations (N, 3) [m] of the tips from J (N, 3, P) and cov (P, P).
-    Variances below zero by more than rounding are refused, never clipped to zero."""
-    var = np.einsum("nij,jk,nik->ni", J, cov, J)
-    scale = np.einsum("nij,jk,nik->ni", np.abs(J), np.abs(cov), np.abs(J))
-    if np.any(var < -PSD_RTOL * scale - 1e-300):
-        raise ArmcalError(f"{source}: the covariance gives negative tip variances: no "
-                          "meaningful uncertainty can be given")
-    return np.sqrt(np.maximum(var, 0.0))
-
-
 def cmd_predict(args) -> int:
     check_outputs({"--calibration": args.calibration, "JOINTS": args.joints,
                    "--arm": getattr(args, "arm", None)}, {"--out": args.out})
@@ -61,6 +50,7 @@ def cmd_predict(args) -> int:
     joints, forces = read_joints_csv(args.joints, forces=True)  # no columns: zero force
     tips, sigma = predict_tips(cal, joints, forces, args.calibration, args.uncertainty)
     write_tips_csv(args.out, tips, sigma)
+    say_frame(cal, args.uncertainty)
     return 0
 
 
@@ -93,8 +83,9 @@ def predict_arm(args) -> int:
     arm = arm_for_calibration(args, args.calibration)
     cal = read_calibration(args.calibration, arm)
     joints, forces = read_joints_csv(args.joints, forces=True, arm=arm)
-    tips, sigma = predict_tips(cal, joints, forces, args.calibration, args.uncertainty)
+    tips, sigma = predict_tips(cal, joints, forces, args.calibration, args.uncertainty, arm)
     write_tips_csv(args.out, tips, sigma)
+    say_frame(cal, args.uncertainty)
     return 0
 
 
@@ -119,10 +110,15 @@ def _checked(tips, source: str):
     return tips
 
 
-def predict_tips(cal: Calibration, joints, forces, source: str, uncertainty: bool = False):
+def predict_tips(cal: Calibration, joints, forces, source: str, uncertainty: bool = False,
+                 arm=None):
     """(tips (N, 3) [m], their standard deviations (N, 3) [m] or None) of calibration ``cal``
     at ``joints`` (N, 4) under the probe ``forces`` (N, 3) [N] (a compliance term uses them;
-    other models do not see the load)."""
+    other models do not see the load). The tips are in the calibration's frame (its
+    ``frame`` record); the standard deviations are those of tips in that frame: relative
+    (after the best rigid alignment over the reference workspace) when the data leave the
+    frame defined only up to a rigid motion, absolute otherwise (docs/calibration.md, "The
+    calibration frame"). ``arm``: the arm of a file without a frame record (its ranges)."""
     kw = {}
     if cal.model.compliance:
         kw["forces"] = forces
@@ -130,19 +126,58 @@ def predict_tips(cal: Calibration, joints, forces, source: str, uncertainty: boo
         print(f"armcal predict: note: {cal.model.name} has no compliance term; the probe "
               "force columns of the joints file are not used", file=sys.stderr)
     sigma = None
-    if not uncertainty:
-        tips = cal.model.tips(cal.params, joints, **kw)
-    else:
+    tips = cal.model.tips(cal.params, joints, **kw)
+    if uncertainty:
         if cal.covariance is None:
             raise ArmcalError(f"{source}: no covariance stored; --uncertainty needs "
                               "a calibration written by armcal calibrate")
         check_covariance(cal.covariance, source)
-        tips, J = cal.model.jacobian_params(cal.params, joints, **kw)
-        sigma = tip_sigma(J, cal.covariance, source)
+        sigma = frame_sigma(cal, joints, kw.get("forces"), source, arm)
     if not np.all(np.isfinite(tips)) or np.max(np.abs(tips)) > MAX_TIP_M:
         raise ArmcalError(f"{source}: its parameters put the probe beyond {MAX_TIP_M:g} m: "
                           "not a calibration of an arm (damaged or edited?)")
     return tips, sigma
+
+
+def frame_sigma(cal: Calibration, joints, forces, source: str, arm=None) -> np.ndarray:
+    """(N, 3) [m] per-axis standard deviations of the tips at ``joints`` in the calibration
+    frame, from the parameter covariance alone (the given joints are taken as read)."""
+    from armcal.calib.analysis.points import aligned_covariances, reference_joints
+    from armcal.calib.analysis.summary import frame_is_relative, reference_ranges
+
+    frame = cal.extra.get("frame") or {}
+    ref = None
+    if frame_is_relative(frame):
+        kinds = cal.model.joint_kinds
+        ranges = (reference_ranges(frame, kinds, source) if frame else
+                  (arm.ranges if arm is not None else _builtin_ranges()))
+        ref = reference_joints(ranges)
+    C = aligned_covariances(cal.model, cal.params, cal.covariance, joints, ref, forces=forces)
+    var = np.einsum("nii->ni", C)
+    scale = np.max(np.abs(C), axis=(1, 2))[:, None]
+    if np.any(var < -PSD_RTOL * scale - 1e-300):
+        raise ArmcalError(f"{source}: the covariance gives negative tip variances: no "
+                          "meaningful uncertainty can be given")
+    return np.sqrt(np.maximum(var, 0.0))
+
+
+def _builtin_ranges():
+    from armcal.models import joint_ranges
+
+    return joint_ranges()
+
+
+def say_frame(cal: Calibration, uncertainty: bool) -> None:
+    """Print which frame the tips are in (and what the standard deviations are of)."""
+    from armcal.calib.analysis.summary import frame_is_relative, frame_sentence
+
+    frame = cal.extra.get("frame") or {}
+    line = frame_sentence(frame)
+    if uncertainty:
+        line += ("; the standard deviations are relative (of the error left after the best "
+                 "rigid alignment onto the true arm over the reference workspace)"
+                 if frame_is_relative(frame) else "; the standard deviations are absolute")
+    print(f"armcal predict: {line}", file=sys.stderr)
 
 
 def predict_exported(args) -> int:

@@ -47,6 +47,7 @@ from armcal.calib.problem.residuals import Problem
 from armcal.calib.solvers.calibrators import calibrate
 from armcal.evaluation.runs.suite import Case, method_options
 from armcal.evaluation.scoring.arms import ISO_SKIPPED, case_arm, true_arm_parameters
+from armcal.evaluation.scoring.calibrations import write_case_calibration
 from armcal.evaluation.scoring.heldout import reading_sigma_of
 from armcal.evaluation.scoring.heldout_errors import heldout_path, write_heldout_csv
 from armcal.evaluation.scoring.terms import case_nominal, extra_metrics, predict
@@ -196,4 +197,6 @@ def score_case(case: Case, dataset_path: str) -> dict:
         out["iso_skipped"] = list(ISO_SKIPPED)
     out.update(extra_metrics(case, problem.model, res, problem, base, ds.truth, problem.nominal,
                              method_options(case.calibrate, case.method)))
+    write_case_calibration(Path(dataset_path).parents[1], case, res, problem,
+                           Path(dataset_path).name)
     return out
