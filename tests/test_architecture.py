@@ -229,7 +229,8 @@ def test_relative_imports_resolve():
 #: reports (they read what the runs wrote); the design study and the paper reproduction (they
 #: run, score and report). A module imports only its own level or lower ones, so scoring
 #: never depends on a report (docs/architecture.md, "Inside evaluation").
-EVALUATION_LEVELS = ({"runs", "scoring"}, {"reports"}, {"design", "paper", "paper_repro"})
+EVALUATION_LEVELS = ({"runs", "scoring"}, {"reports", "certificate"},
+                     {"design", "paper", "paper_repro"})
 
 
 def evaluation_level(module: str) -> int | None:

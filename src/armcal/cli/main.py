@@ -167,6 +167,23 @@ def _evaluation_parsers(sub) -> None:
     p.add_argument("dir")
 
 
+def _certificate_parser(sub) -> None:
+    p = sub.add_parser("certificate", help="one page a lab can sign for a calibration file: "
+                       "fit, identifiability, point uncertainty, ISO figures, conformance")
+    p.add_argument("calibration", metavar="CAL.json", help="calibration file")
+    p.add_argument("--out", required=True, metavar="CERT.html", help="the page to write")
+    p.add_argument("--json", metavar="CERT.json", help="also write the certificate as JSON")
+    p.add_argument("--mpe", metavar="SPEC.toml",
+                   help="maximum permissible errors to decide conformance against "
+                        "(ISO 14253-1; docs/formats.md)")
+    p.add_argument("--iso", metavar="PROBES",
+                   help="ISO 10360-12 / B89.4.22 test touches (probe CSV or MCAP)")
+    p.add_argument("--iso-artifacts", dest="iso_artifacts", metavar="A.json",
+                   help="their artifacts (default: KEY.iso-artifacts.json beside KEY.iso.csv,"
+                        " else X.artifacts.json beside X.csv)")
+    add_arm_args(p)
+
+
 def parser() -> argparse.ArgumentParser:
     ap = OneLineParser(prog="armcal", description=__doc__)
     ap.add_argument("--version", action="store_true", help="print the version and exit")
@@ -176,6 +193,7 @@ def parser() -> argparse.ArgumentParser:
     _sim_parsers(sub)
     _evaluation_parsers(sub)
     add_plan_parser(sub)
+    _certificate_parser(sub)
     return ap
 
 
@@ -201,6 +219,7 @@ COMMANDS = {
     "reproduce-paper": ("eval_commands", "cmd_reproduce_paper"),
     "plan": ("plan_commands", "cmd_plan"),
     "import": ("import_commands", "cmd_import"),
+    "certificate": ("certificate_commands", "cmd_certificate"),
 }
 
 
