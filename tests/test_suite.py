@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import json
+import shutil
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from armcal.calib.errors import ArmcalError
@@ -233,3 +235,44 @@ def test_cases_share_a_dataset_exactly_when_scenario_and_seed_do():
             (json.dumps(c.axes, sort_keys=True), c.seed))
     assert all(len(v) == 1 for v in by_key.values())
     assert len(by_key) == 2 * 2  # grid values x seeds
+
+
+def test_every_case_keeps_its_calibration_file(runs, tmp_path, capsys):
+    """DIR/calibrations/<case_id>.json for every case, vouched for by checksums.jsonl, the
+    same whatever the worker count (but its timing); kept by a resumed run; what
+    `certificate` and `predict` take."""
+    import hashlib
+
+    from armcal.calib.io.calibration import read_calibration
+    from armcal.calib.io.joints import write_joints_csv
+    from armcal.evaluation.runs.checksums import Checksums
+
+    suite, base, out = runs
+    d = out["local1"]
+    entries = Checksums(d).entries
+    for c in suite.cases:
+        p = d / "calibrations" / f"{c.case_id}.json"
+        data = p.read_bytes()
+        assert entries[f"calibrations/{c.case_id}.json"]["sha256"] == \
+            hashlib.sha256(data).hexdigest()
+        cal = read_calibration(p)
+        other = read_calibration(out["local2"] / "calibrations" / p.name)
+        assert np.array_equal(cal.params, other.params)
+        assert {"frame", "identifiability", "point_uncertainty_um"} <= set(cal.extra)
+    # a resumed run of a finished folder runs nothing and keeps every file as it was
+    copy = base / "resumed"
+    shutil.copytree(d, copy)
+    before = {p.name: p.read_bytes() for p in (copy / "calibrations").iterdir()}
+    s = run_suite(suite, copy, workers=1, resume=True, progress=False)
+    assert s["ran"] == 0
+    assert {p.name: p.read_bytes() for p in (copy / "calibrations").iterdir()} == before
+    one = d / "calibrations" / f"{suite.cases[0].case_id}.json"
+    assert main(["certificate", str(one), "--out", str(tmp_path / "c.html"),
+                 "--json", str(tmp_path / "c.json")]) == 0
+    cert = json.loads((tmp_path / "c.json").read_text())
+    assert cert["point_uncertainty_um"]["p95"] > 0 and cert["fit"]["converged"]
+    joints = tmp_path / "j.csv"
+    write_joints_csv(joints, np.array([[0.2, 0.1, 0.3, 0.5]]))
+    assert main(["predict", "--calibration", str(one), str(joints), "--out",
+                 str(tmp_path / "t.csv"), "--uncertainty"]) == 0
+    assert "calibration frame" in capsys.readouterr().err
