@@ -20,6 +20,7 @@ from armcal.calib.errors import ArmcalError
 from armcal.cli.arms import add_arm_args
 from armcal.cli.checks import SEED, WORKERS, OneLineParser, integer, number, print_warning
 
+from .plan_commands import add_iso_plan_parser
 from .plan_commands import add_parser as add_plan_parser
 
 
@@ -194,6 +195,7 @@ def parser() -> argparse.ArgumentParser:
     _evaluation_parsers(sub)
     add_plan_parser(sub)
     _certificate_parser(sub)
+    add_iso_plan_parser(sub)
     return ap
 
 
@@ -220,6 +222,7 @@ COMMANDS = {
     "plan": ("plan_commands", "cmd_plan"),
     "import": ("import_commands", "cmd_import"),
     "certificate": ("certificate_commands", "cmd_certificate"),
+    "iso-plan": ("plan_commands", "cmd_iso_plan"),
 }
 
 

@@ -71,3 +71,55 @@ def cmd_plan(args) -> int:
           + f"; {result['record']['candidate_touches']} candidate touches; "
           f"{result['record']['seconds']:.1f} s -> {args.out}", file=sys.stderr)
     return 0
+
+
+def add_iso_plan_parser(sub) -> None:
+    from .arms import add_arm_args
+
+    p = sub.add_parser("iso-plan", help="where to place ISO 10360-12 / B89.4.22 test "
+                       "artifacts for an arm (reachable, spread over its measuring volume)")
+    p.add_argument("--out", required=True, metavar="PLAN.json",
+                   help="the plan: artifacts, ball-bar positions, every touch and its joints")
+    p.add_argument("--artifacts-out", dest="artifacts_out", metavar="A.json",
+                   help="also the artifacts file `armcal iso` / `certificate --iso` read for "
+                        "these tests")
+    p.add_argument("--probe-radius-mm", dest="probe_radius_mm", type=number(0, 50),
+                   default=2.0, help="radius of the probe ball [mm] (default 2)")
+    p.add_argument("--seed", type=SEED, default=0, help="inverse-kinematics starts")
+    add_arm_args(p)
+
+
+def cmd_iso_plan(args) -> int:
+    from collections import Counter
+
+    from armcal.calib import get_model
+    from armcal.calib.io.atomic import atomic_write_text
+    from armcal.calib.io.jsonfile import dumps
+    from armcal.evaluation.design.iso_plan import Arm, iso_artifacts, plan_iso
+    from armcal.models import joint_ranges, nominal_parameters
+
+    from .arms import arm_of
+
+    check_outputs({"--arm": getattr(args, "arm", None)},
+                  {"--out": args.out, "--artifacts-out": args.artifacts_out})
+    desc = arm_of(args, quiet=False)
+    if desc is None:
+        arm = Arm(get_model("rpy"), nominal_parameters("rpy"), joint_ranges(),
+                  "1P3R paper arm (built-in)")
+    else:
+        model = get_model("rpy", desc)
+        arm = Arm(model, model.nominal_params, desc.ranges, str(args.arm))
+    plan = plan_iso(arm, args.probe_radius_mm * 1e-3, args.seed)
+    atomic_write_text(args.out, dumps(plan))
+    if args.artifacts_out:
+        atomic_write_text(args.artifacts_out, dumps(iso_artifacts(plan)))
+    v, bb = plan["measuring_volume_mm"], plan["ball_bar"]
+    missing = f"; NOT placed: {', '.join(plan['not_placed'])}" if plan["not_placed"] else ""
+    kinds = Counter(a["test"] for a in plan["artifacts"])
+    print(f"armcal iso-plan: {arm.name}: {kinds['psize_pform']} PSize/PForm sphere(s), "
+          f"{kinds['ldia']} LDia sphere(s), {kinds['spat']} SPAT seat(s), a "
+          f"{bb['length_mm']:.0f} mm ball bar in "
+          f"{len(bb['positions'])} positions; {plan['n_touches']} touches, all reachable; "
+          f"measuring volume reach {v['reach_mm']:.0f} mm, heights {v['z_lo_mm']:.0f}.."
+          f"{v['z_hi_mm']:.0f} mm{missing} -> {args.out}", file=sys.stderr)
+    return 0
