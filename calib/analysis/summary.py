@@ -133,6 +133,7 @@ def calibration_from_result(res, problem, ranges: np.ndarray, provenance: dict, 
     fit = {
         "method": res.method,
         "status": res.status,
+        "converged": res.status in ("converged", "target_reached"),
         "message": res.message,
         "rms_um": res.rms_um,
         "iterations": res.iterations,

@@ -266,6 +266,23 @@ def calibration_lines(cal: Calibration) -> list[str]:
     return out
 
 
+def identify_combinations(problem: Problem, joint_sigma, touch_sigma):
+    """The identifiable combinations at the start values, with their sigmas from the given
+    noise (zeros without one); None for a problem too large for the dense analysis."""
+    from armcal.calib.analysis.combinations import identifiable_combinations
+    from armcal.calib.analysis.floor import param_covariance
+    from armcal.calib.problem.linearise import ANALYSE_BLOCK_MIN_UNKNOWNS
+
+    if problem.n_unknowns >= ANALYSE_BLOCK_MIN_UNKNOWNS:
+        return None
+    u = problem.initial()
+    cov = np.zeros((problem.model.n_params,) * 2)
+    if joint_sigma is not None or touch_sigma is not None:
+        idx = np.flatnonzero(problem.free)
+        cov[np.ix_(idx, idx)] = param_covariance(problem, u, joint_sigma, touch_sigma)
+    return identifiable_combinations(problem, u, cov)
+
+
 def _floor_inputs(args, problem: Problem):
     """(reading noise (4,) or None, where it came from, evaluation joints, their name)."""
     from armcal.calib.analysis.floor import WORKSPACE_POINTS, WORKSPACE_SEED, workspace_joints
@@ -299,9 +316,12 @@ def cmd_identify(args) -> int:
         raise ArmcalError(f"--noise-um and {source}: give one noise model for the floor")
     rep = analyse(problem, touch_sigma=sigma, joint_sigma=joint_sigma, eval_joints=q,
                   floor_at=at)
+    combos = identify_combinations(problem, joint_sigma, sigma)
     if args.json:
         d = rep.to_json()
         d.setdefault("floor_at", at)  # reported even when no noise gives a floor
+        if combos is not None:
+            d["combinations"] = [c.to_json() for c in combos]
         sys.stdout.write(json.dumps(d, indent=1) + "\n")
         return 0
     print(f"model {problem.model.name}: {problem.n_residuals} residuals, "
@@ -314,6 +334,13 @@ def cmd_identify(args) -> int:
           + ", ".join(rep.unidentifiable))
     for d in rep.null_directions:
         print("  null direction: " + d)
+    if combos is not None:
+        known = sigma is not None or joint_sigma is not None
+        print(f"identifiable combinations ({len(combos)}; what the data determine, where a "
+              "parameter alone is not identifiable" + ("" if known else "; sigma needs a "
+                                                       "noise: --reading-noise-arcsec") + "):")
+        for c in combos:
+            print(f"  {c.expression()}" + (f": sigma {c.sigma:.3g} {c.unit}" if known else ""))
     if rep.floor is not None:
         f = rep.floor
         reading = ("reading term not computed (needs the reading noise: "

@@ -18,6 +18,15 @@ from armcal.calib.errors import ArmcalError
 FOLDER = "calibrations"
 
 
+def _version() -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version("armcal")
+    except metadata.PackageNotFoundError:  # pragma: no cover - not installed
+        return "0+unknown"
+
+
 def calibration_path(directory, case_id: str) -> Path:
     """``DIR/calibrations/<case_id>.json``."""
     if not case_id or "/" in case_id or case_id.startswith("."):
@@ -28,14 +37,13 @@ def calibration_path(directory, case_id: str) -> Path:
 def write_case_calibration(directory, case, res, problem, dataset_name: str) -> Path:
     """Write the calibration of ``case`` (its result ``res`` of ``problem``, solved) into
     the run folder ``directory``; returns the path."""
-    from armcal import __version__
     from armcal.calib.analysis.summary import calibration_from_result
     from armcal.calib.io.calibration import write_calibration
     from armcal.models import joint_ranges
 
     arm = problem.model.base.arm
     ranges = joint_ranges() if arm is None else arm.ranges
-    prov = {"armcal_version": __version__, "input": dataset_name, "case_id": case.case_id,
+    prov = {"armcal_version": _version(), "input": dataset_name, "case_id": case.case_id,
             "suite_case": case.head(), "nominal": "the suite's nominal for the model"}
     cal = calibration_from_result(res, problem, ranges, prov,
                                   loss=case.calibrate.get("loss", "linear"))
