@@ -230,3 +230,27 @@ def test_certificate_bad_spec_exits_2_and_writes_nothing(tmp_path, noisy_set, ca
                        capsys)
     assert code == 2 and "mpe_um.psize" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "c.html").exists()
+
+
+def test_combinations_do_not_see_the_undetermined_directions(noisy_set):
+    """Every identifiable combination is blind to the directions the data do not determine
+    (T dp = 0 along each null direction), and the combinations and null directions together
+    span the free parameters (k + null parameter rank = n_free)."""
+    from armcal.calib import calibrate
+    from armcal.calib.analysis.combinations import combination_rows
+    from armcal.calib.analysis.summary import _null_parameters
+    from armcal.calib.problem.artifacts import ArtifactSet
+    from armcal.calib.problem.linearise import spectrum
+    from armcal.calib.problem.residuals import Problem
+
+    arts = ArtifactSet.uniform_spheres(noisy_set.data.label_names(), 12.5)
+    res = calibrate(Problem(get_model("rpy"), noisy_set.data, arts,
+                            nominal_parameters("rpy")), "lm")
+    p = res.problem
+    T, base = combination_rows(p, res.u)
+    null = _null_parameters(p, spectrum(p, res.u).null)[np.flatnonzero(p.free)]
+    scale = p.column_scales[: p.n_free]
+    # in column-scaled units (mm, mrad): a combination moves by < 1e-6 per unit of a null step
+    Ts = T * scale[None, :] / scale[base][:, None]
+    assert np.max(np.abs(Ts @ (null / scale[:, None]))) < 1e-6
+    assert len(base) + np.linalg.matrix_rank(null, tol=1e-9) == p.n_free

@@ -48,7 +48,7 @@ class Combination:
         parts = []
         for k, (name, c) in enumerate(items[:most]):
             sign = "-" if c < 0 else "+"
-            mag = "" if abs(c) == 1.0 else f"{abs(c):.4g}*"
+            mag = "" if f"{abs(c):.4g}" == "1" else f"{abs(c):.4g}*"
             parts.append(f"{'-' if c < 0 else ''}{mag}{name}" if k == 0 else
                          f"{sign} {mag}{name}")
         rest = len(items) - most
