@@ -76,6 +76,7 @@ class Problem:
         if not self.free.any():
             raise ArmcalError("no free parameters: every parameter is fixed")
         self._check_labels()
+        self._check_harmonics()
         self._index_rows()
         self._layout()
         self.weights = np.ones(self.n_residuals)
@@ -128,6 +129,20 @@ class Problem:
                 if n < least:
                     raise RankDeficientError(f"{data.source}: label {lab!r} has {n} touches; "
                                              f"{what} needs at least {least}")
+
+    def _check_harmonics(self) -> None:
+        """An ``encoderK`` term needs 2K + 1 distinct readings of every revolute joint
+        (:func:`calib.terms.model.harmonics_supported`)."""
+        K = getattr(self.model, "harmonics", 0)
+        if not K:
+            return
+        from ..terms.model import _revolute, harmonics_supported
+
+        most = harmonics_supported(self.data.joints, _revolute(self.model.base))
+        if K > most:
+            raise ArmcalError(f"{self.data.source}: model {self.model.name}: {K} encoder "
+                              f"harmonics need {2 * K + 1} distinct readings of every joint; "
+                              f"these touches carry at most encoder{most}")
 
     def _check_measured(self, labels) -> None:
         """External touches need the instrument's measurement (finite meas_*_mm), and at
@@ -224,14 +239,9 @@ class Problem:
         d = tips[self.sphere_rows] - centres[self.sphere_of_row]
         forces[self.sphere_rows] = d / np.linalg.norm(d, axis=1)[:, None]
         if len(self.point_rows):
-            from ..terms.compliance import joint_ops
+            from ..terms.compliance import stylus_directions
 
-            base = self.model.base
-            ops = joint_ops(base.chain)
-            _, o, P = base.chain.poses_after(params[: base.n_params], self.data.joints,
-                                             ops[-1:])
-            stylus = o[0] - P  # from the probe centre up the last link
-            stylus /= np.linalg.norm(stylus, axis=1)[:, None]
+            stylus = stylus_directions(self.model.base, params, self.data.joints)
             for k in range(len(self.point_labels)):
                 rows = self.point_rows[self.point_of_row == k]
                 axis = stylus[rows].mean(0)
@@ -467,13 +477,14 @@ class Problem:
             r = np.concatenate([r, self._prior_residuals(u)])
         return r
 
-    def data_jacobian(self, u):
+    def data_jacobian(self, u, projected: bool = True):
         """Weighted (residuals (m,), Jacobian (m, n)) of the touches and lengths only. For a
         model with terms, the directions held fixed (:attr:`gauge`: what the geometric model
-        alone cannot determine, and held term groups) are projected out."""
+        alone cannot determine, and held term groups) are projected out unless
+        ``projected`` is False (how the data depend on every unknown)."""
         r, J = self._raw(u, True)
         J = J * self.weights[:, None]
-        if self.gauge is not None and self.gauge.size:
+        if projected and self.gauge is not None and self.gauge.size:
             s = self.column_scales
             Js = J * s
             J = (Js - (Js @ self.gauge) @ self.gauge.T) / s
@@ -492,6 +503,12 @@ class Problem:
         start = self.pack(self.nominal, np.zeros((len(self.sphere_labels), 3)),
                           np.zeros((len(self.point_labels), 3)))
         return self._prior_w * (np.asarray(u, float)[self._prior_idx] - start[self._prior_idx])
+
+    @property
+    def geometry_gauge(self) -> np.ndarray:
+        """(n, g) orthonormal column-scaled directions the geometric model alone cannot
+        determine (models with terms, :meth:`_geometric_nulls`); (n, 0) otherwise."""
+        return getattr(self, "_geometry_gauge", np.zeros((self.n_unknowns, 0)))
 
     def set_priors(self, priors) -> None:
         """Use :class:`calib.terms.priors.TermPriors`: one prior row per free term parameter of a

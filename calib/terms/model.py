@@ -2,7 +2,7 @@
 
 Terms (canonical names; a spec lists them sorted, comma-separated, after a colon):
 
-``encoderK`` (K = 1..8; ``encoder`` means ``encoder2``)
+``encoderK`` (K = 1..``MAX_HARMONIC``; ``encoder`` means ``encoder2``)
     Per revolute joint i, the reading error ``dtheta = reading - true angle =
     sum_k=1..K (a_k cos k theta + b_k sin k theta)`` with theta the reading (1st harmonic: the
     eccentricity of a single read head; 2nd: ovality; higher: graduation). The joint op's value
@@ -47,12 +47,15 @@ from .compliance import COLUMNS_PER_LINK, LINKS, PARAMS, compliance_basis
 from .elastic import elastic_basis, elastic_columns
 from .loads import Loads
 
-#: the highest encoder harmonic a spec may name (``encoder1`` .. ``encoder8``; one digit)
-MAX_HARMONIC = 8
-_ENCODER = re.compile(rf"^encoder([1-{MAX_HARMONIC}])?$")
+#: the highest harmonic order a spec of the built-in arm may name (the scenario schema's
+#: highest graduation harmonic, so every simulated encoder has a model); what one data set
+#: can carry is checked against its readings (:func:`harmonics_supported`)
+MAX_HARMONIC = 64
+TERM_NAMES = ("compliance", "elastic", "encoder", f"encoderK (K = 1..{MAX_HARMONIC})")
+_ENCODER = re.compile(r"^encoder([1-9][0-9]*)?$")
 #: a general arm's encoder term: any order K >= 1 (the rank rule and the priors decide what
 #: the data carry; MAX_HARMONIC_GENERAL only bounds the size of the model)
-_ENCODER_GENERAL = re.compile(r"^encoder([1-9][0-9]*)?$")
+_ENCODER_GENERAL = _ENCODER
 MAX_HARMONIC_GENERAL = 256
 
 
@@ -61,6 +64,18 @@ def valid_terms_text(general: bool = False) -> str:
         return (f"compliance, elastic, encoder (= encoder2), encoderK (K = 1 .. "
                 f"{MAX_HARMONIC_GENERAL})")
     return f"compliance, encoder (= encoder2), encoder1 .. encoder{MAX_HARMONIC}"
+
+
+def harmonics_supported(joints: np.ndarray, revolute=None) -> int:
+    """The highest harmonic order K whose terms these readings (N, J) can carry: for each
+    revolute joint (``revolute``: their columns; default every column but the first, the
+    built-in arm's) the 2K + 1 functions 1, cos k theta, sin k theta (k <= K) are linearly
+    independent on n distinct angles exactly when n >= 2K + 1 (a trigonometric polynomial
+    of degree K has at most 2K roots in a period), so K = (fewest distinct readings - 1) // 2."""
+    q = np.asarray(joints, dtype=float)
+    cols = range(1, q.shape[1]) if revolute is None else revolute
+    distinct = min((len(np.unique(np.mod(q[:, i], 2 * np.pi))) for i in cols), default=0)
+    return max((distinct - 1) // 2, 0)
 
 
 def canonical_spec(spec: str, general: bool = False):
@@ -86,12 +101,14 @@ def canonical_spec(spec: str, general: bool = False):
     singles = ("elastic", "compliance") if general else ("compliance",)
     for t in raw:
         m = (_ENCODER_GENERAL if general else _ENCODER).match(t)
-        if m and m.group(1) and int(m.group(1)) > MAX_HARMONIC_GENERAL:
-            m = None
+        most = MAX_HARMONIC_GENERAL if general else MAX_HARMONIC
         if t in singles and t not in found:
             found.add(t)
-        elif m and not harmonics:
+        elif m and not harmonics and int(m.group(1) or 2) <= most:
             harmonics = int(m.group(1) or 2)
+        elif m and not harmonics:
+            raise ArmcalError(f"model spec {spec!r}: term {t!r}: at most {most} "
+                              f"harmonics; valid terms: {valid_terms_text(general)}")
         else:
             what = "repeated" if (t in singles or m) else "unknown"
             raise ArmcalError(f"model spec {spec!r}: {what} term {t!r}; valid terms: "

@@ -45,8 +45,9 @@ def _model(cal) -> dict:
 def _fit(cal) -> dict:
     f = cal.fit
     status = f.get("status")
-    return {"method": f.get("method"), "status": status, "converged": status in CONVERGED,
-            "message": f.get("message"), "rms_um": f.get("rms_um"),
+    converged = f["converged"] if isinstance(f.get("converged"), bool) else status in CONVERGED
+    return {"method": f.get("method"), "status": status, "fit_status": f.get("fit_status"),
+            "converged": converged, "message": f.get("message"), "rms_um": f.get("rms_um"),
             "iterations": f.get("iterations"), "rank": f.get("rank"),
             "n_unknowns": f.get("n_unknowns"), "loss": f.get("loss")}
 

@@ -31,10 +31,16 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from armcal.calib.analysis.floor import (
+    WORKSPACE_POINTS,
+    WORKSPACE_SEED,
+    reading_term,
+    workspace_joints,
+)
 from armcal.calib.errors import ArmcalError
 from armcal.models.artifacts import Obstacles
 
-from .criterion import Design, prior_sd, reading_um, workspace_factor
+from .criterion import Design, prior_sd, workspace_factor
 from .space import Placement, Space, clearance, merge_obstacles, poses
 
 ORDER = {"ball_bar": 0, "ball_plate": 0, "sphere": 1, "cone": 2}
@@ -58,20 +64,22 @@ class Setup:
     criterion: str = "i"
     n_poses: int = 160
     seed: int = 0
-    reading_um: float = 0.0
+    reading_um: float = 0.0  # the floor's reading term at the workspace joints [um]
     pools: dict = field(default_factory=dict)
 
     def design(self) -> Design:
         return Design(self.L, np.diag(self.prior**-2.0), self.criterion)
 
 
-def setup(scenario, model_spec: str, criterion: str = "i", n_workspace: int = 300,
+def setup(scenario, model_spec: str, criterion: str = "i", n_workspace: int = WORKSPACE_POINTS,
           n_poses: int = 160, seed: int = 0, n_directions: int = 64,
-          n_heights: int = 7, length_sigma: float = 1e-7) -> Setup:
-    """Everything the designer needs, from the scenario's nominal arm and encoders."""
+          n_heights: int = 7, length_sigma: float = 1e-7, prior_scale: float = 1.0) -> Setup:
+    """Everything the designer needs, from the scenario's nominal arm and encoders; the
+    prior is the nominal arm's tolerances times ``prior_scale``."""
     from armcal.evaluation.scoring.heldout import reading_sigma_of
     from armcal.evaluation.scoring.terms import case_nominal
-    from armcal.sim import TrueArm, build_world
+    from armcal.models.nominal import tolerances
+    from armcal.sim import build_world
 
     sc = scenario.replace({"errors": {"mode": "none"}, "compliance": {"enabled": False}})
     world = build_world(sc, seed)
@@ -85,16 +93,18 @@ def setup(scenario, model_spec: str, criterion: str = "i", n_workspace: int = 30
     space = Space(world.nominal_arm(), search, np.radians(scenario.probe.max_shank_angle_deg),
                   world.probe.ball_radius, pl.table_z_mm * 1e-3, model, x0, free, js,
                   length_sigma, n_directions, n_heights, scenario.probe.force_n)
+    # the evaluation set of `armcal identify --floor-at workspace` (the one sampler, seed 0)
+    ws = workspace_joints(world.arm.joint_ranges, n_workspace,
+                          np.random.default_rng(WORKSPACE_SEED))
     rng = np.random.default_rng(np.random.SeedSequence(0, spawn_key=(78,)))  # not --seed
-    ws = TrueArm(world).random_joints(n_workspace, rng)
     forces = None
     if getattr(model, "compliance", False):  # held-out points carry the trigger force
         u = rng.standard_normal((n_workspace, 3))
         forces = scenario.probe.force_n * u / np.linalg.norm(u, axis=1)[:, None]
     return Setup(scenario, model, space, workspace_factor(model, x0, free, ws, forces),
-                 prior_sd(model, scenario.errors, free, scenario.encoder), ws, criterion,
+                 prior_sd(model, tolerances(scenario.arm), free, prior_scale), ws, criterion,
                  n_poses, seed,
-                 reading_um(model, x0, ws, js))
+                 reading_term(model, x0, ws, js) * 1e6)
 
 
 # ------------------------------------------------------------------------- slots and pools
