@@ -254,3 +254,13 @@ def test_combinations_do_not_see_the_undetermined_directions(noisy_set):
     Ts = T * scale[None, :] / scale[base][:, None]
     assert np.max(np.abs(Ts @ (null / scale[:, None]))) < 1e-6
     assert len(base) + np.linalg.matrix_rank(null, tol=1e-9) == p.n_free
+
+
+def test_certificate_iso_without_artifacts_is_refused(tmp_path, noisy_set, capsys):
+    probes = tmp_path / "p.csv"
+    write_probe_csv(probes, noisy_set.data)
+    cal = _calibrate(tmp_path, probes, capsys)
+    code, _, err = run(["certificate", cal, "--out", tmp_path / "c.html", "--iso", probes],
+                       capsys)
+    assert code == 2 and "--iso-artifacts" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "c.html").exists()

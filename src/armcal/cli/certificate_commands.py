@@ -26,20 +26,24 @@ def iso_artifacts_path(probes: str) -> str:
 
 
 def _iso(args, cal, arm, k: float):
-    from armcal.calib.problem.artifacts import read_artifacts
+    from types import SimpleNamespace
+
     from armcal.evaluation.certificate.iso_uncertainty import iso_with_uncertainty
 
-    from .calib_commands import load_probes
+    from .calib_commands import artifact_set, load_probes
 
-    arts_path = args.iso_artifacts or iso_artifacts_path(args.iso)
-    if not Path(arts_path).is_file():
-        raise ArmcalError(f"{args.iso}: no artifacts file {arts_path}: give --iso-artifacts "
-                          "A.json")
+    arts_path = args.iso_artifacts
+    if arts_path is None and not str(args.iso).lower().endswith(".mcap"):
+        arts_path = iso_artifacts_path(args.iso)  # an MCAP dataset records its artifacts
+        if not Path(arts_path).is_file():
+            raise ArmcalError(f"{args.iso}: no artifacts file {arts_path}: give "
+                              "--iso-artifacts A.json")
     data = load_probes(args.iso, arm)
-    arts = read_artifacts(arts_path)
+    arts = artifact_set(SimpleNamespace(probes=args.iso, artifacts=arts_path,
+                                        sphere_radius_mm=None, fit_radius=False), data)
     unknown = [lab for lab in data.label_names() if lab not in arts.labels]
     if unknown:
-        raise ArmcalError(f"{args.iso}: label(s) {unknown} not described in {arts_path}")
+        raise ArmcalError(f"{args.iso}: label(s) {unknown} not described in {arts.source}")
     return iso_with_uncertainty(cal, data, arts, k)
 
 

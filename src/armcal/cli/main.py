@@ -178,7 +178,8 @@ def _certificate_parser(sub) -> None:
                    help="maximum permissible errors to decide conformance against "
                         "(ISO 14253-1; docs/formats.md)")
     p.add_argument("--iso", metavar="PROBES",
-                   help="ISO 10360-12 / B89.4.22 test touches (probe CSV or MCAP)")
+                   help="ISO 10360-12 / B89.4.22 test touches (probe CSV, or an MCAP "
+                        "dataset, which records its artifacts)")
     p.add_argument("--iso-artifacts", dest="iso_artifacts", metavar="A.json",
                    help="their artifacts (default: KEY.iso-artifacts.json beside KEY.iso.csv,"
                         " else X.artifacts.json beside X.csv)")
