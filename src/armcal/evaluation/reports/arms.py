@@ -45,8 +45,9 @@ def _rms_ci(h: np.ndarray):
                          paired=False)
 
 
-def _paired(a: dict, b: dict, key: str):
-    """(ratio of RMS over the common seeds, lo, hi, n) of ``key`` of model a to model b."""
+def paired_ratio(a: dict, b: dict, key: str):
+    """(ratio of RMS over the common keys, lo, hi, n) of ``key`` of the records of a to those
+    of b, both {pairing key (a seed): record}; a paired percentile-bootstrap interval."""
     seeds = sorted(set(a) & set(b))
     x = np.array([a[s][key] for s in seeds], float)
     y = np.array([b[s][key] for s in seeds], float)
@@ -83,8 +84,8 @@ def _row(model, by_seed, best, best_seeds) -> dict:
     pairs = [(r["heldout_rms_um"], r["floor_um"]) for r in by_seed.values()
              if r.get("floor_um")]
     ratio_f = pooled_ratio(list(by_seed.values())) if pairs else (math.nan,) * 3 + (0,)
-    x, lo, hi, _ = _paired(by_seed, best_seeds, "heldout_rms_um")
-    fx, flo, fhi, _ = _paired(by_seed, best_seeds, "train_rms_um")
+    x, lo, hi, _ = paired_ratio(by_seed, best_seeds, "heldout_rms_um")
+    fx, flo, fhi, _ = paired_ratio(by_seed, best_seeds, "train_rms_um")
     stopped = sum(r.get("calib_status") not in ("converged", None) for r in by_seed.values())
     return {"model": model, "n": len(h), "rms": _rms(h), "rms_ci": _rms_ci(h),
             "x_best": (x, lo, hi), "f_best": (fx, flo, fhi), "floor": ratio_f,

@@ -10,8 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from armcal.evaluation.reports.figures import save_png
+from armcal.evaluation.reports.figures import FLOOR_STYLE, floor_legend, save_png, series_style
 from armcal.evaluation.reports.stats import mean_ci, percentile_ci
+from armcal.evaluation.reports.tables import natural_key
 
 
 def _family(variant: str) -> tuple[str, int] | None:
@@ -38,18 +39,23 @@ def budget_plots(records: list[dict], out: Path) -> list[tuple[str, str]]:
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
     for ax, key, title in ((axes[0], "heldout_rms_um", "held-out RMS"),
                            (axes[1], "floor_um", "floor")):
-        for fam, by in sorted(groups.items()):
+        fams = sorted(groups.items(), key=lambda kv: natural_key(kv[0]))
+        for (fam, by), style in zip(fams, series_style(len(fams)), strict=True):
             xs = sorted(by)
             st = [mean_ci([r.get(key) for r in by[x]]) for x in xs]
             ax.errorbar(xs, [s[0] for s in st], yerr=[0 if not math.isfinite(s[2]) else s[2]
                                                       for s in st],
-                        marker="o", capsize=3, label=fam)
+                        capsize=3, label=fam, **style)
+            if key == "heldout_rms_um":  # the floor beside the held-out error
+                (line,) = ax.plot(xs, [mean_ci([r.get("floor_um") for r in by[x]])[0]
+                                       for x in xs], color=style["color"], **FLOOR_STYLE)
+                line._armcal_floor = True
         ax.set(xlabel="touch budget", ylabel=f"{title} [µm]", xscale="log", yscale="log",
                title=f"{title} vs budget (mean, 95 % CI over seeds)")
         ax.set_xticks(sorted({b for by in groups.values() for b in by}))
         ax.xaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-        ax.legend(fontsize=8)
+        floor_legend(ax)
     save_png(fig, out / "budget.png")
     plt.close(fig)
     return [("Held-out error and floor against the touch budget", "budget.png")]

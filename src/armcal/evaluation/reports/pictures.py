@@ -4,21 +4,20 @@
   touch point (:mod:`armcal.evaluation.reports.render`: MuJoCo offscreen, or a matplotlib fallback).
 * :func:`error_map_png` -- the per-point held-out errors of the cases
   (:mod:`armcal.evaluation.scoring.heldout_errors`) as colour over the working volume, a top
-  view and a side view per model.
+  view and a side view per model, each model on its own colour scale.
 * :func:`identifiability_png` -- singular values of the column-scaled Jacobian with the rank
   cut (1e-7 x the largest), per model (:func:`calib.analysis.identify.analyse`).
 """
 
 from __future__ import annotations
 
-import io
 import math
 from pathlib import Path
 
 import numpy as np
 
-from armcal.calib.io.atomic import atomic_write_bytes
 from armcal.calib.linalg.subspace import RCOND
+from armcal.evaluation.reports.figures import save_png, series_style
 from armcal.evaluation.reports.render import Rendered, qposes_for, render_png, stage
 from armcal.evaluation.scoring.heldout_errors import heldout_path, read_heldout_csv
 
@@ -30,12 +29,6 @@ def _pyplot():
     import matplotlib.pyplot as plt
 
     return plt
-
-
-def _save(fig, path) -> None:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
-    atomic_write_bytes(path, buf.getvalue())
 
 
 # ----------------------------------------------------------------------------- the scene
@@ -86,39 +79,56 @@ def simulation_scene_png(result, out, n_postures: int = 4, backend: str | None =
     return render_png(model, qposes, points, out, title or name, backend, size)
 
 
+def _map_layout(n: int) -> tuple[int, int]:
+    """(rows, models per row) of an error map of ``n`` models: one model (a top and a side
+    view) per row up to 2 models, two per row beyond."""
+    per_row = 1 if n <= 2 else 2
+    return math.ceil(n / per_row), per_row
+
+
 def error_map_png(maps: dict, out, title: str = "Held-out error over the working volume",
                   gridsize: int = 14) -> None:
-    """Colour = mean held-out error [um] of the points in each hexagon, per model (rows):
-    top view (x, y) and side view (radius from the column axis, z).
+    """Colour = mean held-out error [um] of the points in each hexagon, per model: top view
+    (x, y) and side view (radius from the column axis, z).
 
-    maps: {label: (true tips (N, 3) [m], errors (N,) [m])}; one logarithmic colour scale for
-    all rows (errors below 1/1000 of the 98th percentile are drawn at that level).
+    maps: {label: (true tips (N, 3) [m], errors (N,) [m])}. Each model has its own linear
+    colour scale, from 0 to its own 98th percentile, and its own colour bar, so that a
+    model with small errors shows its structure too; two models per row beyond two.
     """
     if not maps:
         raise ValueError("error_map_png: no held-out errors to draw")
     plt = _pyplot()
-    from matplotlib.colors import LogNorm
+    from matplotlib.colors import Normalize
 
-    allerr = np.concatenate([np.asarray(e) for _, e in maps.values()]) * 1e6
-    top = float(np.percentile(allerr, 98)) or 1.0
-    norm = LogNorm(top * 1e-3, top)
-    fig, axes = plt.subplots(len(maps), 2, figsize=(9, 3.6 * len(maps)), squeeze=False,
-                             constrained_layout=True)
-    for row, (label, (tips, err)) in zip(axes, maps.items(), strict=True):
-        p, e = np.asarray(tips) * 1e3, np.asarray(err) * 1e6
-        r = np.hypot(p[:, 0], p[:, 1])
-        rms = math.sqrt(float(np.mean(e**2)))
-        for ax, (x, y, xl, yl) in zip(row, ((p[:, 0], p[:, 1], "x [mm]", "y [mm]"),
-                                            (r, p[:, 2], "radius [mm]", "z [mm]")), strict=True):
-            hb = ax.hexbin(x, y, C=np.maximum(e, norm.vmin), reduce_C_function=np.mean,
-                           gridsize=gridsize, norm=norm, cmap="viridis", mincnt=1)
-            ax.set(xlabel=xl, ylabel=yl, aspect="equal")
-        row[0].set_title(f"{label}: top view (RMS {rms:.3g} µm, {len(e)} points)", fontsize=9)
-        row[1].set_title(f"{label}: side view", fontsize=9)
-    fig.colorbar(hb, ax=axes.ravel().tolist(), label="mean held-out error [µm]", shrink=0.8)
+    rows, per_row = _map_layout(len(maps))
+    fig, axes = plt.subplots(rows, 2 * per_row, figsize=(8.5 * per_row, 3.3 * rows),
+                             squeeze=False, constrained_layout=True)
+    for i, (label, (tips, err)) in enumerate(maps.items()):
+        pair = axes[i // per_row, 2 * (i % per_row): 2 * (i % per_row) + 2]
+        _map_pair(fig, pair, label, np.asarray(tips) * 1e3, np.asarray(err) * 1e6, gridsize,
+                  Normalize)
+    for ax in axes.ravel()[2 * len(maps):]:
+        ax.set_axis_off()
     fig.suptitle(title, fontsize=10)
-    _save(fig, out)
+    save_png(fig, out, dpi=90)
     plt.close(fig)
+
+
+def _map_pair(fig, pair, label: str, p, e, gridsize: int, normalize) -> None:
+    """One model's top and side view (``p`` (N, 3) [mm], ``e`` (N,) [um]) with its scale."""
+    top = float(np.percentile(e, 98)) or float(e.max()) or 1.0
+    norm = normalize(0.0, top)
+    r = np.hypot(p[:, 0], p[:, 1])
+    rms = math.sqrt(float(np.mean(e**2)))
+    for ax, (x, y, xl, yl) in zip(pair, ((p[:, 0], p[:, 1], "x [mm]", "y [mm]"),
+                                         (r, p[:, 2], "radius [mm]", "z [mm]")), strict=True):
+        hb = ax.hexbin(x, y, C=e, reduce_C_function=np.mean, gridsize=gridsize, norm=norm,
+                       cmap="viridis", mincnt=1)
+        ax.set(xlabel=xl, ylabel=yl, aspect="equal")
+    pair[0].set_title(f"{label}: top view (RMS {rms:.3g} µm, {len(e)} points)", fontsize=8)
+    pair[1].set_title(f"{label}: side view", fontsize=8)
+    fig.colorbar(hb, ax=list(pair), label="mean held-out error [µm]", shrink=0.9,
+                 extend="max")
 
 
 # ------------------------------------------------------------------------ identifiability
@@ -157,25 +167,25 @@ def identifiability_png(svals: dict, out, rcond: float = RCOND,
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     ranks = {}
-    for k, (label, s) in enumerate(svals.items()):
+    for (label, s), style in zip(svals.items(), series_style(len(svals)), strict=True):
         s = np.asarray(s, float)
         cut = rcond * s[0]
         keep = s > cut
         ranks[label] = int(keep.sum())
-        color = f"C{k}"
+        color, marker = style["color"], style["marker"]
         i = np.arange(1, len(s) + 1)
         floor = np.maximum(s, cut * 1e-3)  # exact zeros drawn at the bottom
         ax.semilogy(i, floor, "-", color=color, lw=0.8)
-        ax.semilogy(i[keep], floor[keep], "o", color=color,
+        ax.semilogy(i[keep], floor[keep], marker, ls="none", color=color,
                     label=f"{label}: rank {ranks[label]} of {len(s)}")
-        ax.semilogy(i[~keep], floor[~keep], "o", mfc="none", color=color)
+        ax.semilogy(i[~keep], floor[~keep], marker, ls="none", mfc="none", color=color)
         ax.axhline(cut, color=color, ls="--", lw=0.8)
     ax.set(xlabel="index", ylabel="singular value (columns per mrad / mm)", title=title)
     ax.text(0.01, 0.02, f"dashed: rank cut {rcond:g} × largest; open: below the cut (values "
             "under 1e-3 × cut drawn at that level); unknowns include sphere centres",
             transform=ax.transAxes, fontsize=7)
     ax.legend(fontsize=8)
-    _save(fig, out)
+    save_png(fig, out, dpi=90)
     plt.close(fig)
     return ranks
 

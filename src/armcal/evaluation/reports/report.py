@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import json
 import math
-from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -12,10 +10,13 @@ import numpy as np
 from armcal.calib.errors import ArmcalError
 from armcal.calib.io.atomic import atomic_write_text
 from armcal.evaluation.reports.arms import arms_sections
-from armcal.evaluation.reports.figures import save_png
+from armcal.evaluation.reports.headline import headline
+from armcal.evaluation.reports.html import markdown_to_html
+from armcal.evaluation.reports.plots import heldout_plots
 from armcal.evaluation.reports.stats import mean_ci, pooled_ratio
 from armcal.evaluation.reports.tables import axes_label, group, mean_sd_cell
 from armcal.evaluation.reports.terms import terms_sections
+from armcal.evaluation.runs.provenance import provenance_lines
 from armcal.evaluation.runs.readback import read_run
 
 #: metrics shown in the summary table: (key, header, format)
@@ -44,7 +45,7 @@ WEAK = {"scale": "column scale", "tilt": "column tilt"}
 WEAK_SHARE = 0.5
 def summary_rows(records) -> list[dict]:
     rows = []
-    for _, recs in sorted(group(records, ["variant", "axes", "model", "method"]).items()):
+    for _, recs in group(records, ["variant", "axes", "model", "method"]).items():
         r0 = recs[0]
         row = {"variant": r0.get("variant") or "-", "axes": axes_label(r0.get("axes", {})),
                "model": r0["model"], "method": r0["method"], "n": len(recs)}
@@ -71,7 +72,7 @@ def summary_table(records) -> str:
     head = ["variant", "grid", "model", "method", "n"] + [h for _, h, _ in present]
     head.append("weakly determined (share of param. floor)")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for r, (_, recs) in zip(rows, sorted(groups.items()), strict=True):
+    for r, (_, recs) in zip(rows, groups.items(), strict=True):
         cells = [r["variant"], r["axes"], r["model"], r["method"], str(r["n"])]
         cells += [mean_sd_cell(r[k][0], r[k][1], f) for k, _, f in present]
         cells.append(", ".join(f"⚠ {n} {100 * v:.0f} %" for n, v in _weak(recs)) or "–")
@@ -84,7 +85,7 @@ def yardstick_table(records) -> str:
     head = ["variant", "grid", "model", "method", "n", "held-out RMS over seeds [µm]",
             "mean floor [µm] (parameters, reading)", "held-out / floor [95 % CI]"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for _, recs in sorted(group(records, ["variant", "axes", "model", "method"]).items()):
+    for _, recs in group(records, ["variant", "axes", "model", "method"]).items():
         ratio, lo, hi, n = pooled_ratio(recs)
         if not n:
             continue
@@ -105,7 +106,7 @@ def yardstick_table(records) -> str:
 def weak_warnings(records) -> list[str]:
     """One line per configuration whose parameter floor is mostly a weak direction."""
     out = []
-    for _, recs in sorted(group(records, ["variant", "axes", "model", "method"]).items()):
+    for _, recs in group(records, ["variant", "axes", "model", "method"]).items():
         r0 = recs[0]
         for name, share in _weak(recs):
             param = mean_ci([r.get("floor_param_um") for r in recs])[0]
@@ -139,122 +140,6 @@ def iso_lines(records) -> list[str]:
     return lines
 
 
-def _by_category(ax, records, categories, category_of, numeric: bool) -> None:
-    """Held-out RMS per category, one series per model/method: lines with error bars for
-    numeric categories (JSON numbers), grouped bars otherwise."""
-    groups = sorted(group(records, ["model", "method"]).items())
-    width = 0.8 / max(len(groups), 1)
-    for gi, ((model, method), recs) in enumerate(groups):
-        by = defaultdict(list)
-        for r in recs:
-            by[category_of(r)].append(r.get("heldout_rms_um"))
-        cats = [c for c in categories if c in by]
-        stats = [mean_ci(by[c]) for c in cats]
-        yerr = [0 if not math.isfinite(st[2]) else st[2] for st in stats]
-        label = f"{json.loads(model)}/{json.loads(method)}"
-        if numeric:
-            ax.errorbar([json.loads(c) for c in cats], [st[0] for st in stats], yerr=yerr,
-                        marker="o", capsize=3, label=label)
-        else:
-            pos = [categories.index(c) + (gi - (len(groups) - 1) / 2) * width for c in cats]
-            ax.bar(pos, [st[0] for st in stats], width, yerr=yerr, capsize=3, label=label)
-
-
-def _plots(records, out: Path) -> list[tuple[str, str]]:
-    """Every plot of the report: [(title, file name)]."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    made = []
-    for plot in (_convergence_plot, _axis_plots, _variant_plot, _pooled_plots):
-        made += plot(plt, records, out)
-    return made
-
-
-def _convergence_plot(plt, records, out: Path) -> list:
-    """Convergence curves: the first case of each model/method."""
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for (model, method), recs in sorted(group(records, ["model", "method"]).items()):
-        hs = [r["history"] for r in recs if r.get("history")]
-        if hs:
-            ax.plot([p[0] for p in hs[0]], [p[1] for p in hs[0]],
-                    label=f"{json.loads(model)}/{json.loads(method)}")
-    made = []
-    if ax.lines:
-        ax.set(xlabel="iteration / generation", ylabel="f [µm] (log)", yscale="log",
-               title="Convergence (first case of each model/method)")
-        ax.set_xscale("symlog", linthresh=10)
-        ax.set_xlim(left=0)
-        ax.legend(fontsize=8)
-        save_png(fig, out / "convergence.png")
-        made.append(("Convergence", "convergence.png"))
-    plt.close(fig)
-    return made
-
-
-def _axis_plots(plt, records, out: Path) -> list:
-    """Accuracy vs every grid axis: lines for numbers, grouped bars for other values."""
-    made = []
-    for key in sorted({k for r in records for k in r.get("axes", {})}):
-        values = sorted({json.dumps(r["axes"][key]) for r in records if key in r["axes"]})
-        numeric = all(isinstance(json.loads(v), int | float) and
-                      not isinstance(json.loads(v), bool) for v in values)
-        fig, ax = plt.subplots(figsize=(7, 4))
-        _by_category(ax, records, values, lambda r, k=key: json.dumps(r["axes"].get(k)),
-                     numeric)
-        if not numeric:
-            ax.set_xticks(range(len(values)), [str(json.loads(v)) for v in values])
-        elif "noise" in key or "stiffness" in key:
-            ax.set_xscale("log")
-        ax.set(xlabel=key, ylabel="held-out RMS [µm]", yscale="log",
-               title=f"Accuracy vs {key} (mean, 95 % CI over seeds)")
-        ax.legend(fontsize=8)
-        name = f"vs_{key.replace('.', '_')}.png"
-        save_png(fig, out / name)
-        made.append((f"Accuracy vs {key}", name))
-        plt.close(fig)
-    return made
-
-
-def _variant_plot(plt, records, out: Path) -> list:
-    """Variants (named alternatives) as categories."""
-    variants = sorted({r.get("variant") or "" for r in records})
-    if len(variants) < 2:
-        return []
-    fig, ax = plt.subplots(figsize=(8, 4))
-    _by_category(ax, records, variants, lambda r: r.get("variant") or "", False)
-    ax.set_xticks(range(len(variants)), variants)
-    ax.set(ylabel="held-out RMS [µm]", yscale="log",
-           title="Accuracy per variant (mean, 95 % CI over seeds)")
-    ax.legend(fontsize=8)
-    save_png(fig, out / "variants.png")
-    plt.close(fig)
-    return [("Accuracy per variant", "variants.png")]
-
-
-def _pooled_plots(plt, records, out: Path) -> list:
-    """Models and methods compared, pooled over everything else."""
-    made = []
-    for field, title in (("model", "Kinematic models"), ("method", "Calibration methods")):
-        groups = group(records, [field])
-        if len(groups) < 2:
-            continue
-        fig, ax = plt.subplots(figsize=(7, 4))
-        names = [json.loads(k[0]) for k in sorted(groups)]
-        stats = [mean_ci([r.get("heldout_rms_um") for r in groups[k]]) for k in sorted(groups)]
-        ax.bar(names, [s[0] for s in stats],
-               yerr=[0 if not math.isfinite(s[2]) else s[2] for s in stats], capsize=4)
-        ax.set(ylabel="held-out RMS [µm]", yscale="log",
-               title=f"{title}: held-out error (mean, 95 % CI)")
-        name = f"{field}s.png"
-        save_png(fig, out / name)
-        made.append((title, name))
-        plt.close(fig)
-    return made
-
-
 INTRO = (
     "Held-out error: RMS 3D probe error at random workspace configurations of the true arm, "
     "each measured under the probing force with real readings (read noise, quantisation, "
@@ -272,52 +157,78 @@ YARDSTICK = (
     "around its floor).")
 
 
-def write_report(directory: str | Path) -> Path:
-    """Write ``DIR/report.md`` (and its pictures) from a run folder read back checked
-    (``runs.readback.read_run``: lines bound to suite.json, files against checksums.jsonl)."""
+def _noop(message: str) -> None:
+    return None
+
+
+def _head(manifest: dict, records, ok, failed, d: Path) -> list[str]:
+    """Title, description, provenance, the headline and the case counts."""
+    lines = [f"# Suite report: {manifest.get('suite', d.name)}", ""]
+    if manifest.get("description"):
+        lines += [manifest["description"], ""]
+    sentences = headline(ok)
+    if sentences:
+        lines += ["## Headline", "", *[f"- {s}" for s in sentences], ""]
+    lines += [f"{len(records)} of {len(manifest['cases'])} cases done: {len(ok)} ok, "
+              f"{len(failed)} failed.", "", *provenance_lines(manifest, records), "",
+              INTRO, "", "## Summary", ""]
+    lines.append(summary_table(ok) if ok else "(no successful case)")
+    return lines + [""]
+
+
+def _tables(ok, manifest, d: Path) -> list[str]:
+    lines = ["## Held-out error against the floor", "", YARDSTICK, "", yardstick_table(ok), ""]
+    warn = weak_warnings(ok)
+    if warn:
+        lines += ["## Results explained by identifiability", ""] + warn + [""]
+    iso = iso_lines(ok)
+    if iso:
+        lines += ["## ISO tests", ""] + iso + [""]
+    return lines + terms_sections(ok, d) + arms_sections(ok, manifest)
+
+
+def _figures(ok, d: Path, files, progress) -> list[str]:
+    from armcal.evaluation.reports.budget import BUDGET_NOTE, budget_plots, budget_table
+    from armcal.evaluation.reports.pictures import report_pictures
+
+    lines = []
+    budget = budget_plots(ok, d)  # variants named FAMILY-BUDGET (design suites)
+    if budget:
+        lines += ["## Against the touch budget", "", budget_table(ok), "", BUDGET_NOTE, ""]
+    progress("plots of the held-out error")
+    for title, name in heldout_plots(ok, d) + budget:
+        lines += [f"## {title}", "", f"![{title}]({name})", ""]
+    progress("pictures: scene, identifiability, error maps")
+    for title, name, caption in report_pictures(d, ok, files.checked):
+        lines += [f"## {title}", "", f"![{title}]({name})", "", caption, ""]
+    return lines
+
+
+def write_report(directory: str | Path, progress=_noop) -> Path:
+    """Write ``DIR/report.md`` and ``DIR/report.html`` (and their pictures) from a run folder
+    read back checked (``runs.readback.read_run``: lines bound to suite.json, files against
+    checksums.jsonl). ``progress(message)`` is called before each step (the CLI prints it)."""
     d = Path(directory)
+    progress("reading the results")
     manifest, records, files = read_run(d)
     if not records:
         raise ArmcalError(f"{d / 'results.jsonl'}: no results yet")
     ok = [r for r in records if r.get("status") == "ok"]
     failed = [r for r in records if r.get("status") != "ok"]
-    n_total = len(manifest["cases"])
-    lines = [f"# Suite report: {manifest.get('suite', d.name)}", ""]
-    if manifest.get("description"):
-        lines += [manifest["description"], ""]
-    lines += [f"{len(records)} of {n_total} cases done: {len(ok)} ok, {len(failed)} failed.",
-              "", INTRO, "", "## Summary", ""]
-    lines.append(summary_table(ok) if ok else "(no successful case)")
-    lines.append("")
+    progress("headline and tables")
+    lines = _head(manifest, records, ok, failed, d)
     if ok:
-        lines += ["## Held-out error against the floor", "", YARDSTICK, "",
-                  yardstick_table(ok), ""]
-        warn = weak_warnings(ok)
-        if warn:
-            lines += ["## Results explained by identifiability", ""] + warn + [""]
-        iso = iso_lines(ok)
-        if iso:
-            lines += ["## ISO tests", ""] + iso + [""]
-        lines += terms_sections(ok, d)
-        lines += arms_sections(ok, manifest)
-    if ok:
-        from armcal.evaluation.reports.budget import BUDGET_NOTE, budget_plots, budget_table
-
-        budget = budget_plots(ok, d)  # variants named FAMILY-BUDGET (design suites)
-        if budget:
-            lines += ["## Against the touch budget", "", budget_table(ok), "", BUDGET_NOTE,
-                      ""]
-        for title, name in _plots(ok, d) + budget:
-            lines += [f"## {title}", "", f"![{title}]({name})", ""]
-        from armcal.evaluation.reports.pictures import report_pictures
-
-        for title, name, caption in report_pictures(d, ok, files.checked):
-            lines += [f"## {title}", "", f"![{title}]({name})", "", caption, ""]
+        lines += _tables(ok, manifest, d)
+        lines += _figures(ok, d, files, progress)
     if failed:
         lines += ["## Failed cases", "", "| case | error |", "|---|---|"]
         lines += [f"| {r['case_id']} | {str(r.get('error', '')).replace('|', '/')} |"
                   for r in failed]
         lines.append("")
     path = d / "report.md"
-    atomic_write_text(path, "\n".join(lines))
+    text = "\n".join(lines)
+    progress("writing report.md and report.html")
+    atomic_write_text(d / "report.html",
+                      markdown_to_html(text, f"Suite report: {manifest.get('suite', d.name)}"))
+    atomic_write_text(path, text)
     return path

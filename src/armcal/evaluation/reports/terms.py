@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from armcal.evaluation.reports.figures import save_png
+from armcal.evaluation.reports.figures import save_png, series_style
 from armcal.evaluation.reports.stats import mean_ci
-from armcal.evaluation.reports.tables import axes_label, group, mean_sd_cell
+from armcal.evaluation.reports.tables import axes_label, group, mean_sd_cell, natural_key
 
 #: "what each term recovers": (key, header, format)
 RECOVERY = (
@@ -50,7 +50,7 @@ def _groups(records) -> dict:
     for key, recs in group(records, ["variant", "axes", "model"]).items():
         variant, axes, model = (json.loads(k) for k in key)
         out[(variant or "-", axes_label(axes or {}), model)] = recs
-    return dict(sorted(out.items()))
+    return out
 
 
 def _cell(values, fmt: str) -> str:
@@ -92,7 +92,7 @@ def floors_table(records) -> str:
     for r in records:
         col = (r.get("variant") or "-", axes_label(r.get("axes", {})))
         by[(r["model"], col)].append(r)
-    columns = sorted({col for _, col in by})
+    columns = sorted({col for _, col in by}, key=lambda c: (natural_key(c[0]), c[1]))
     models = sorted({m for m, _ in by}, key=lambda m: (m.split(":")[0], m))
     names = [v if g == "-" else f"{v} ({g})" for v, g in columns]
     lines = ["| model | " + " | ".join(names) + " |", "|" + "---|" * (len(names) + 1)]
@@ -144,18 +144,20 @@ def recovery_plot(records, out: Path) -> list[tuple[str, str]]:
     import matplotlib.pyplot as plt
 
     models = sorted({r["model"] for r in records}, key=lambda m: (m.split(":")[0], m))
-    variants = sorted({r.get("variant") or "-" for r in records})
+    variants = sorted({r.get("variant") or "-" for r in records}, key=natural_key)
     panels = (("deflection_field_um", "deflection_error_um", "deflection"),
               ("encoder_curve_arcsec", "encoder_error_arcsec", "encoder reading error"))
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5), sharey=True)
     x = np.arange(len(models))
+    styles = series_style(len(variants))
     for ax, (true_key, left_key, label) in zip(axes, panels, strict=True):
-        for i, v in enumerate(variants):
+        for i, (v, style) in enumerate(zip(variants, styles, strict=True)):
             share = [_share_left([r for r in records if r["model"] == m
                                   and (r.get("variant") or "-") == v], true_key, left_key)
                      for m in models]
             if np.isfinite(share).any():
-                ax.plot(x + 0.08 * (i - len(variants) / 2), share, "o", label=v, ms=5)
+                ax.plot(x + 0.08 * (i - len(variants) / 2), share, ls="none", label=v, ms=5,
+                        **style)
         ax.axhline(1.0, color="grey", lw=0.8, ls="--")
         ax.set(yscale="log", title=f"{label}: share left after calibration")
         ax.set_xticks(x, models, rotation=60, ha="right", fontsize=7)
