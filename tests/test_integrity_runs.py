@@ -9,6 +9,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -635,3 +636,48 @@ def test_disk_full_at_the_lock_names_it_and_leaves_nothing(clean, tmp_path, monk
     assert code == 0, err and _metrics(d) == _metrics(d0)
     code, err = run(["suite", "run", toml, "--out", d], capsys)
     _one_line(code, err, "already exists; use --resume")
+
+
+# ------------------------------------------------------------------------- provenance
+def test_provenance_is_recorded_outside_the_suite_hash(clean):
+    """suite.json and every result line name the armcal version and commit; the suite hash
+    is the suite's alone (the same as without provenance)."""
+    from armcal.evaluation.runs import provenance
+    from armcal.evaluation.runs.results import read_manifest, with_suite_hash
+
+    suite, d = clean
+    m = read_manifest(d)
+    now = provenance.current()
+    assert m[provenance.KEY] == now and now["version"] and now["commit"]
+    assert m["suite_hash"] == with_suite_hash(suite.manifest())["suite_hash"]
+    for r in read_results(d / "results.jsonl"):
+        assert (r["armcal_version"], r["armcal_commit"]) == (now["version"], now["commit"])
+
+
+def test_resuming_results_of_another_armcal_says_so_in_one_line(clean, tmp_path, capsys):
+    """A resume over lines and a suite.json written by another version keeps them (same
+    suite hash) and says which armcal made them, on one line; the report names both."""
+    from armcal.evaluation.reports.report import write_report
+    from armcal.evaluation.runs import provenance
+
+    suite, d0 = clean
+    d = tmp_path / "run"
+    shutil.copytree(d0, d)
+    old = {"version": "0.0.1", "commit": "0123456789ab"}
+    m = json.loads((d / "suite.json").read_text())
+    (d / "suite.json").write_text(json.dumps({**m, provenance.KEY: old}) + "\n")
+    lines = (d / "results.jsonl").read_text().splitlines()[:2]  # one case left to run
+    (d / "results.jsonl").write_text("".join(
+        json.dumps({**json.loads(x), "armcal_version": "0.0.1",
+                    "armcal_commit": "0123456789ab"}) + "\n" for x in lines))
+    s = run_suite(suite, d, resume=True, progress=True)
+    err = capsys.readouterr().err
+    said = [x for x in err.splitlines() if "resuming results made by" in x]
+    assert len(said) == 1 and "armcal 0.0.1 (commit 0123456789ab)" in said[0]
+    assert s["ran"] == 1 and s["provenance_note"] in said[0]
+    assert json.loads((d / "suite.json").read_text())[provenance.KEY] == old  # kept
+    text = write_report(d).read_text()
+    assert "2 by armcal 0.0.1 (commit 0123456789ab)" in text
+    assert f"1 by {provenance.describe(provenance.current())}" in text
+    s = run_suite(suite, d0, resume=True, progress=False)  # all this armcal's: no note
+    assert s["provenance_note"] is None

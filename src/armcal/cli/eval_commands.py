@@ -82,9 +82,21 @@ def cmd_suite(args) -> int:
 
 
 def cmd_report(args) -> int:
+    """`armcal report DIR`: the steps on stderr as it runs, then one line naming the files."""
+    import time
+
     from armcal.evaluation.reports.report import write_report
 
-    write_report(args.dir)
+    t0 = time.perf_counter()
+
+    def progress(message: str) -> None:
+        print(f"armcal report: [{time.perf_counter() - t0:5.1f} s] {message}",
+              file=sys.stderr, flush=True)
+
+    path = write_report(args.dir, progress)
+    n_png = len(list(Path(path).parent.glob("*.png")))
+    print(f"armcal report: {path} and {path.with_suffix('.html')} ({n_png} pictures) in "
+          f"{time.perf_counter() - t0:.1f} s", file=sys.stderr)
     return 0
 
 

@@ -61,6 +61,13 @@ def cmd_predict(args) -> int:
     joints, forces = read_joints_csv(args.joints, forces=True)  # no columns: zero force
     tips, sigma = predict_tips(cal, joints, forces, args.calibration, args.uncertainty)
     write_tips_csv(args.out, tips, sigma)
+    return _summary(args, len(tips), cal.model.name, sigma is not None)
+
+
+def _summary(args, n: int, model: str, sigma: bool) -> int:
+    """The one line `predict` prints on success (stderr); exit status 0."""
+    print(f"armcal predict: {n} probe positions of {args.joints} with {model} -> {args.out}"
+          + (" (with per-tip standard deviations)" if sigma else ""), file=sys.stderr)
     return 0
 
 
@@ -83,19 +90,19 @@ def predict_arm(args) -> int:
         other = _calibrated_arm(args, arm)
         joints = read_joints_csv(args.joints, arm=arm)
         write_tips_csv(args.out, _checked(other.tips(joints), args.calibration))
-        return 0
+        return _summary(args, len(joints), "the exported chain", False)
     if args.calibration is None:
         arm = arm_of(args)
         joints = read_joints_csv(args.joints, arm=arm)
         model = get_model("rpy", arm)
         write_tips_csv(args.out, _checked(model.tips(model.nominal_params, joints), args.arm))
-        return 0
+        return _summary(args, len(joints), f"{args.arm}'s nominal geometry", False)
     arm = arm_for_calibration(args, args.calibration)
     cal = read_calibration(args.calibration, arm)
     joints, forces = read_joints_csv(args.joints, forces=True, arm=arm)
     tips, sigma = predict_tips(cal, joints, forces, args.calibration, args.uncertainty)
     write_tips_csv(args.out, tips, sigma)
-    return 0
+    return _summary(args, len(tips), cal.model.name, sigma is not None)
 
 
 def _calibrated_arm(args, arm):
@@ -162,7 +169,7 @@ def predict_exported(args) -> int:
         print(f"armcal predict: warning: {args.calibration} carries {', '.join(extra)} "
               "(read back verbatim; predict applies the file's kinematics and joint map "
               f"gain {' '.join(f'{g:.17g}' for g in arm.gain)})", file=sys.stderr)
-    return 0
+    return _summary(args, len(joints), f"the kinematics of {args.calibration}", False)
 
 
 def _predict_with_terms(args, arm, cal) -> int:
@@ -177,4 +184,4 @@ def _predict_with_terms(args, arm, cal) -> int:
     write_tips_csv(args.out, predict_tips(cal, joints, forces, args.calibration)[0])
     print(f"armcal predict: {args.calibration}: model {cal.model.name}, its terms applied from "
           "the carried calibration", file=sys.stderr)
-    return 0
+    return _summary(args, len(joints), cal.model.name, False)

@@ -59,10 +59,10 @@ def _socket_pairs(ds, path: str) -> dict:
 
 
 def export(mcap_path: str, csv_path: str | None = None, truth_path: str | None = None,
-           artifacts_path: str | None = None, mukca_dir: str | None = None) -> None:
+           artifacts_path: str | None = None, mukca_dir: str | None = None) -> int:
     """Export a dataset's probes to the probe CSV (the arm's joint columns, plus the true
     joints ``true_<column>`` and tip [mm]), its truth and the artifacts JSON to calibrate
-    it with."""
+    it with. Returns the number of touches."""
     ds = read_dataset(mcap_path)
     if csv_path:
         cols = ArmColumns.of(ds)
@@ -85,6 +85,7 @@ def export(mcap_path: str, csv_path: str | None = None, truth_path: str | None =
 
         write_mukca_unit(mukca_dir, ProbeData(ds.labels, ds.measured, mcap_path),
                          _socket_pairs(ds, mcap_path))
+    return len(ds.labels)
 
 
 def _scenario_path(name: str) -> str:
@@ -110,5 +111,10 @@ def cmd_export(args) -> int:
         raise ArmcalError("export: give --csv, --truth, --artifacts and/or --mukca")
     check_outputs({"DATASET": args.dataset}, {"--csv": args.csv, "--truth": args.truth,
                                               "--artifacts": args.artifacts})
-    export(args.dataset, args.csv, args.truth, args.artifacts, args.mukca)
+    n = export(args.dataset, args.csv, args.truth, args.artifacts, args.mukca)
+    wrote = [f"{what} {path}" for what, path in (
+        ("probes", args.csv), ("truth", args.truth), ("artifacts", args.artifacts),
+        ("MUKCa unit", args.mukca)) if path]
+    print(f"armcal export: {args.dataset}: {n} touches -> {', '.join(wrote)}",
+          file=sys.stderr)
     return 0

@@ -209,29 +209,38 @@ def heldout_maps(directory, records, checked=_unchecked) -> dict:
             for k, v in sorted(pooled.items())}
 
 
-def report_pictures(directory, records, checked=_unchecked) -> list[tuple[str, str, str]]:
+def _quiet(message: str) -> None:
+    return None
+
+
+def report_pictures(directory, records, checked=_unchecked,
+                    progress=_quiet) -> list[tuple[str, str, str]]:
     """Pictures of a suite folder for its report: [(title, file name, caption)].
 
     The scene and the identifiability picture use the first record's dataset; the error maps
     pool ``DIR/heldout/*.csv`` per model/method (absent when the suite stored none). Every
-    file is read after ``checked(path)`` (the run's checksums, ``runs.readback``).
+    file is read after ``checked(path)`` (the run's checksums, ``runs.readback``);
+    ``progress(message)`` before each picture.
     """
     d = Path(directory)
     made = []
     ds = d / "datasets" / f"{records[0].get('dataset_key')}.mcap" if records else None
     if ds is not None and ds.exists():
         checked(ds)
+        progress("picture: the scene")
         done = scene_png(str(ds), d / "scene.png")
         made.append(("Scenario", "scene.png", f"Rendered with the {done.detail}; red dots: "
                      "touch points (true probe centres)."))
         key = records[0].get("dataset_key")  # the models that ran on that dataset (its arm's)
         models = list(dict.fromkeys(r["model"] for r in records if r.get("dataset_key") == key))
+        progress("picture: identifiability")
         ranks = identifiability_png(singular_values(str(ds), models), d / "identifiability.png")
         made.append(("Identifiability", "identifiability.png",
                      "Touches of dataset " + ds.stem + ": " + ", ".join(
                          f"{m} rank {k}" for m, k in ranks.items()) + "."))
     maps = heldout_maps(d, records, checked)
     if maps:
+        progress("picture: workspace error maps")
         error_map_png(maps, d / "error_maps.png")
         made.append(("Workspace error maps", "error_maps.png",
                      "Per-point held-out error (after the best rigid alignment), pooled over "

@@ -198,8 +198,7 @@ def _figures(ok, d: Path, files, progress) -> list[str]:
     progress("plots of the held-out error")
     for title, name in heldout_plots(ok, d) + budget:
         lines += [f"## {title}", "", f"![{title}]({name})", ""]
-    progress("pictures: scene, identifiability, error maps")
-    for title, name, caption in report_pictures(d, ok, files.checked):
+    for title, name, caption in report_pictures(d, ok, files.checked, progress):
         lines += [f"## {title}", "", f"![{title}]({name})", "", caption, ""]
     return lines
 

@@ -21,9 +21,11 @@ from pathlib import Path
 from armcal.calib.errors import ArmcalError
 from armcal.calib.io.atomic import OutputError, atomic_write_text
 from armcal.calib.io.inputs import parse_json, read_bytes, read_text
+from armcal.evaluation.runs import provenance
 from armcal.evaluation.runs.jsonlines import AppendLog, parse_lines
 
-_STR_FIELDS = ("dataset_key", "model", "method", "calib_status", "suite_hash")
+_STR_FIELDS = ("dataset_key", "model", "method", "calib_status", "suite_hash",
+               *provenance.LINE_FIELDS)
 _INT_FIELDS = ("seed", "n_touches", "iterations", "evaluations", "rank", "n_unknowns")
 _NUMBER_SUFFIXES = ("_um", "_seconds", "_ratio")
 _NUMBER_FIELDS = ("param_error_id",)
@@ -159,6 +161,7 @@ class ResultsFile:
 
     def append(self, rec: dict) -> None:
         """Record one case (with the run's ``suite_hash``); OutputError when it cannot."""
+        rec = {**rec, **provenance.line_fields()}
         if self.suite_hash is not None:
             rec = {**rec, "suite_hash": self.suite_hash}
         try:

@@ -36,6 +36,7 @@ from pathlib import Path
 from armcal.calib.errors import ArmcalError
 from armcal.calib.io.atomic import OutputError, atomic_write_text, recorded_outputs
 from armcal.calib.io.jsonfile import dumps
+from armcal.evaluation.runs import provenance
 from armcal.evaluation.runs.checksums import NAME as CHECKSUMS
 from armcal.evaluation.runs.checksums import (
     Checksums,
@@ -351,7 +352,7 @@ def _check_resumable(out: Path, new: dict) -> bool:
     if results.exists() and results.stat().st_size and not (out / CHECKSUMS).exists():
         raise ArmcalError(f"{out}: holds results but no {CHECKSUMS}: the files they depend on "
                           "cannot be checked (removed?); run into a new folder")
-    return old == new
+    return {k: v for k, v in old.items() if k != provenance.KEY} == new
 
 
 class _Stop(Exception):
@@ -495,8 +496,9 @@ def _open_run_files(suite: Suite, out: Path, retry_failed: bool):
     manifest = with_suite_hash(suite.manifest())
     same = _check_resumable(out, manifest)
     remove_stale_temporaries(out)
-    if not same:
-        atomic_write_text(out / "suite.json", dumps(manifest))
+    if not same:  # the first run's provenance beside the manifest (outside the suite hash)
+        atomic_write_text(out / "suite.json",
+                          dumps({**manifest, provenance.KEY: provenance.current()}))
     own_subfolder(out, "datasets")
     checksums = Checksums(out)
     try:
@@ -511,6 +513,9 @@ def _run_locked(suite: Suite, out: Path, workers: int, executor: str, scheduler,
                 dashboard, retry_failed: bool = False) -> dict:
     started = time.perf_counter()
     _, checksums, results = _open_run_files(suite, out, retry_failed)
+    note = provenance.resume_note(read_manifest(out), results.records)
+    if note and progress:  # beside the progress bars, before the run
+        print(f"armcal suite: {note}", file=sys.stderr)
     try:
         done = {r["case_id"] for r in results.records}
         todo = [c for c in suite.cases if c.case_id not in done]
@@ -525,4 +530,5 @@ def _run_locked(suite: Suite, out: Path, workers: int, executor: str, scheduler,
     return {"cases": total, "ran": len(todo), "skipped": total - len(todo),
             "failed_this_run": n_failed,
             "failed_total": sum(r.get("status") != "ok" for r in recorded),
+            "provenance_note": note,
             "seconds": time.perf_counter() - started}
