@@ -11,8 +11,8 @@ import time
 
 from threadpoolctl import threadpool_limits
 
-MODULES = ("core_bench", "sim_bench", "calib_bench", "suite_bench", "lm_bench", "paper_bench",
-           "arm_bench")
+MODULES = ("startup_bench", "core_bench", "sim_bench", "calib_bench", "suite_bench", "lm_bench",
+           "paper_bench", "arm_bench")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -517,6 +517,10 @@ def read_toml(path: str | Path, builtin_dir: Path, kind: str) -> tuple[dict, Pat
     p = Path(path)
     if not p.is_file() and not p.suffix and (builtin_dir / f"{p}.toml").exists():
         p = builtin_dir / f"{p}.toml"
+    elif not p.exists() and not p.suffix and len(p.parts) == 1:  # a built-in name, mistyped
+        names = sorted(q.stem for q in builtin_dir.glob("*.toml"))
+        raise ArmcalError(f"{path}: no such file and no built-in {kind} of that name; the "
+                          f"built-in {kind}s are {', '.join(names)}")
     text = read_text(p, "TOML")
     try:
         return tomllib.loads(text), p

@@ -121,3 +121,23 @@ def test_regular_install_from_the_repository_root(tmp_path):
     regular = _calibrate_and_suite(REPO, tmp_path / "a", env)
     editable = _calibrate_and_suite(tmp_path, tmp_path / "b")
     assert regular == editable
+
+
+@pytest.mark.slow
+def test_readme_examples_run_after_a_regular_install(tmp_path):
+    """`pip install .` (not editable), then `armcal examples --out DIR`: the README's first
+    examples run from DIR as the README writes them."""
+    from test_cli_help import readme_first_examples
+
+    site = tmp_path / "site"
+    r = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target",
+                        str(site), str(REPO)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    env = {"PYTHONPATH": str(site)}
+    d = tmp_path / "ex"
+    done = _armcal(["examples", "--out", str(d)], tmp_path, env)
+    assert done.returncode == 0, done.stderr
+    for argv in readme_first_examples():
+        run = _armcal(argv, d, env)
+        assert run.returncode == 0, (argv, run.stderr)
+    assert (d / "cal.json").exists() and (d / "tips.csv").exists()

@@ -12,9 +12,17 @@ Packages (data flows one way; see docs/architecture.md)::
 
 from __future__ import annotations
 
-from importlib import metadata as _metadata
 
-try:
-    __version__ = _metadata.version("armcal")
-except _metadata.PackageNotFoundError:  # pragma: no cover - not installed
-    __version__ = "0+unknown"
+def __getattr__(name: str):
+    """``armcal.__version__``, read from the installed metadata on first use (importing
+    ``importlib.metadata`` costs ~0.1 s of every command's start-up otherwise)."""
+    if name != "__version__":
+        raise AttributeError(f"module 'armcal' has no attribute {name!r}")
+    from importlib import metadata
+
+    try:
+        version = metadata.version("armcal")
+    except metadata.PackageNotFoundError:  # pragma: no cover - not installed
+        version = "0+unknown"
+    globals()["__version__"] = version
+    return version

@@ -20,6 +20,7 @@ from armcal.calib.errors import ArmcalError
 from armcal.cli.arms import add_arm_args
 from armcal.cli.checks import SEED, WORKERS, OneLineParser, integer, number, print_warning
 
+from .examples_commands import add_parser as add_examples_parser
 from .plan_commands import add_parser as add_plan_parser
 
 
@@ -57,10 +58,12 @@ def _calibrate_parser(sub) -> None:
     p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                    help="method option, repeatable (e.g. --option population=80 "
                         "--option crossover=uniform); values are JSON or plain strings")
-    p.add_argument("--seed", type=SEED, default=0)
+    p.add_argument("--seed", type=SEED, default=0,
+                   help="random seed of stochastic methods (GA, CMA-ES, DE; default 0)")
     p.add_argument("--out", required=True, help="calibration JSON to write")
-    p.add_argument("--quiet", action="store_true")
-    p.add_argument("--progress-every", type=integer(1), default=10)
+    p.add_argument("--quiet", action="store_true", help="print no progress lines")
+    p.add_argument("--progress-every", type=integer(1), default=10,
+                   help="print a progress line every N iterations (default 10)")
 
 
 def _predict_identify_iso_parsers(sub) -> None:
@@ -68,8 +71,10 @@ def _predict_identify_iso_parsers(sub) -> None:
     p.add_argument("--calibration",
                    help="CAL.json, or a calibrated ARM.urdf / ARM.xml (required without "
                         "--arm; with --arm, default: the arm's nominal geometry)")
-    p.add_argument("joints", metavar="JOINTS.csv")
-    p.add_argument("--out", required=True)
+    p.add_argument("joints", metavar="JOINTS.csv",
+                   help="joint readings (the probe CSV's joint columns; optional fx_n,fy_n,fz_n)")
+    p.add_argument("--out", required=True,
+                   help="tips CSV to write (x_mm,y_mm,z_mm; with --uncertainty sx_um,sy_um,sz_um)")
     p.add_argument("--uncertainty", action="store_true",
                    help="add per-tip standard deviations from the calibration covariance")
     add_arm_args(p)
@@ -91,16 +96,17 @@ def _predict_identify_iso_parsers(sub) -> None:
     p.add_argument("--floor-at", choices=("workspace", "touches"), default="workspace",
                    help="evaluate the floor at workspace configurations (the suites' "
                         "sampler, default) or at the touched configurations")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the analysis as JSON")
 
     p = sub.add_parser("iso", help="ISO 10360-12-style figures of probe files with a calibration")
     p.add_argument("probes", metavar="PROBES", help="probe CSV or MCAP of spheres/bars/cones")
-    p.add_argument("--calibration", required=True)
+    p.add_argument("--calibration", required=True, help="calibration JSON of the arm that probed")
     p.add_argument("--sphere-radius-mm", type=number(0, 1e4, lo_open=True),
-                   dest="sphere_radius_mm")
+                   dest="sphere_radius_mm",
+                   help="probe-centre sphere radius [mm] for every label")
     p.add_argument("--artifacts", help="artifacts JSON (radii, lengths, points, articulations)")
     p.add_argument("--fit-radius", action="store_true", help=argparse.SUPPRESS)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.add_argument("--out", help="also write the figures as JSON here")
     add_arm_args(p)
 
@@ -111,8 +117,10 @@ def _predict_identify_iso_parsers(sub) -> None:
                    help="folder of tool positions, each with hole_0.csv and hole_1.csv")
     m.add_argument("--arm", required=True, metavar="ARM.urdf", help="the arm (its joint names)")
     m.add_argument("--tool-link", dest="tool_link", metavar="NAME", help="the ball's link")
-    m.add_argument("--out", required=True, metavar="PROBES.csv")
-    m.add_argument("--artifacts", required=True, metavar="A.json")
+    m.add_argument("--out", required=True, metavar="PROBES.csv",
+                   help="probe CSV to write")
+    m.add_argument("--artifacts", required=True, metavar="A.json",
+                   help="artifacts JSON to write (fixed points, lengths)")
     m.add_argument("--socket-distance-mm", type=number(0, 1e4, lo_open=True), default=50.0,
                    dest="socket_distance_mm",
                    help="centre distance of the two sockets (default 50 mm)")
@@ -120,15 +128,16 @@ def _predict_identify_iso_parsers(sub) -> None:
 
 def _sim_parsers(sub) -> None:
     p = sub.add_parser("simulate", help="simulate a scenario into an MCAP dataset")
-    p.add_argument("scenario")
-    p.add_argument("--out", required=True)
-    p.add_argument("--seed", type=SEED, default=None)
-    p.add_argument("--workers", type=WORKERS, default=1)
+    p.add_argument("scenario", help="scenario TOML, or a built-in scenario name")
+    p.add_argument("--out", required=True, help="MCAP dataset to write")
+    p.add_argument("--seed", type=SEED, default=None, help="random seed (default: the scenario's)")
+    p.add_argument("--workers", type=WORKERS, default=1,
+                   help="worker processes for the touches (default 1)")
 
     p = sub.add_parser("export", help="export an MCAP dataset to probe CSV and truth JSON")
-    p.add_argument("dataset")
-    p.add_argument("--csv")
-    p.add_argument("--truth")
+    p.add_argument("dataset", help="MCAP dataset (armcal simulate)")
+    p.add_argument("--csv", help="probe CSV to write (with true joints and tips)")
+    p.add_argument("--truth", help="the truth as a calibration file (JSON) to write")
     p.add_argument("--artifacts", metavar="ARTIFACTS.json",
                    help="the artifacts JSON to calibrate the probe CSV with")
     p.add_argument("--mukca", metavar="UNIT_DIR",
@@ -137,20 +146,23 @@ def _sim_parsers(sub) -> None:
 
 def _evaluation_parsers(sub) -> None:
     p = sub.add_parser("demo", help="the main job: the smoke suite and its report")
-    p.add_argument("--out", default="out")
-    p.add_argument("--workers", type=WORKERS, default=2)
+    p.add_argument("--out", default="out",
+                   help="folder for the smoke suite's run (OUT/smoke; default out)")
+    p.add_argument("--workers", type=WORKERS, default=2, help="worker processes (default 2)")
 
     p = sub.add_parser("reproduce-paper", help="reproduce the paper's tables with ground truth")
-    p.add_argument("--quick", action="store_true")
-    p.add_argument("--out", required=True)
+    p.add_argument("--quick", action="store_true",
+                   help="fewer seeds and generations (minutes instead of an hour)")
+    p.add_argument("--out", required=True, help="output folder (report.md, verdicts.json)")
 
     p = sub.add_parser("suite", help="scenario suites")
     ssub = p.add_subparsers(dest="suite_command")
-    r = ssub.add_parser("run")
-    r.add_argument("suite")
-    r.add_argument("--out", required=True)
-    r.add_argument("--workers", type=WORKERS, default=1)
-    r.add_argument("--executor", default="local", choices=["local", "dask"])
+    r = ssub.add_parser("run", help="run (or resume) a suite into a folder")
+    r.add_argument("suite", help="suite TOML, or a built-in suite name")
+    r.add_argument("--out", required=True, help="run folder (results.jsonl, suite.json, ...)")
+    r.add_argument("--workers", type=WORKERS, default=1, help="worker processes (default 1)")
+    r.add_argument("--executor", default="local", choices=["local", "dask"],
+                   help="local process pool (default) or a Dask cluster")
     r.add_argument("--scheduler", help=SCHEDULER_HELP)
     r.add_argument("--dashboard", action="store_true",
                    help="serve the Dask dashboard of the local cluster on 127.0.0.1:8787 "
@@ -164,7 +176,7 @@ def _evaluation_parsers(sub) -> None:
                    help="refuse suites expanding to more cases (default 100000)")
 
     p = sub.add_parser("report", help="Markdown report with plots of a suite result folder")
-    p.add_argument("dir")
+    p.add_argument("dir", metavar="DIR", help="a suite's run folder")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -176,6 +188,7 @@ def parser() -> argparse.ArgumentParser:
     _sim_parsers(sub)
     _evaluation_parsers(sub)
     add_plan_parser(sub)
+    add_examples_parser(sub)
     return ap
 
 
@@ -201,6 +214,7 @@ COMMANDS = {
     "reproduce-paper": ("eval_commands", "cmd_reproduce_paper"),
     "plan": ("plan_commands", "cmd_plan"),
     "import": ("import_commands", "cmd_import"),
+    "examples": ("examples_commands", "cmd_examples"),
 }
 
 

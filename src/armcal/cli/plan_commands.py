@@ -16,7 +16,7 @@ MAX_TOUCHES, MAX_POSES, MAX_PLACEMENTS = 10_000, 4096, 16
 
 def add_parser(sub) -> None:
     p = sub.add_parser("plan", help="design where the artifacts go and how to touch them")
-    p.add_argument("scenario")
+    p.add_argument("scenario", help="scenario TOML, or a built-in scenario name")
     p.add_argument("--touches", type=integer(1, MAX_TOUCHES), required=True,
                    help=f"touch budget N (1..{MAX_TOUCHES})")
     p.add_argument("--model", required=True, help="model spec, e.g. rpy+ (BASE[:TERMS])")
