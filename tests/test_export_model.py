@@ -270,3 +270,80 @@ def test_bad_exported_files_are_one_line_exit_2(tmp_path, capsys):
     code, _, err = run(["predict", "--calibration", tmp_path / "a.xml", jpath, "--out",
                         tmp_path / "t.csv", "--uncertainty"], capsys)
     assert code == 2 and "covariance" in err
+
+
+# ------------------------------------------------------------------ what the files show
+RENDER = """
+import sys, mujoco
+m = mujoco.MjModel.from_xml_path(sys.argv[1]); d = mujoco.MjData(m)
+mujoco.mj_forward(m, d)
+r = mujoco.Renderer(m, 240, 320)
+cam = mujoco.MjvCamera(); mujoco.mjv_defaultFreeCamera(m, cam)
+r.update_scene(d, cam)
+print(r.render().mean())
+"""
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    d = tmp_path_factory.mktemp("exported")
+    write_calibration(d / "cal.json", calibrated("rpy"))
+    assert main(["export-model", str(d / "cal.json"), "--mjcf", str(d / "a.xml"), "--urdf",
+                 str(d / "a.urdf")]) == 0
+    return d
+
+
+def test_exported_mjcf_renders_lit_on_a_floor(exported):
+    """Offscreen (MUJOCO_GL=egl, in a child process): the picture is not black (mean pixel
+    value over 80 of 255; without the light and floor it was about 3)."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    run = subprocess.run([sys.executable, "-c", RENDER, str(exported / "a.xml")], env=env,
+                         capture_output=True, text=True, timeout=120, check=False)
+    if run.returncode != 0:
+        pytest.skip(f"no offscreen GL here: {run.stderr.strip().splitlines()[-1:]}")
+    assert float(run.stdout.strip()) > 80
+    m = mujoco.MjModel.from_xml_path(str(exported / "a.xml"))
+    assert m.nlight >= 1 and mujoco.mjtGeom.mjGEOM_PLANE in set(m.geom_type)
+
+
+def test_probe_ball_is_outside_the_link3_tube(exported):
+    """The whole probe ball lies beyond the end of link 3's tube (the stylus spans the gap):
+    every point of the ball is farther along the tube's axis than the tube's end face."""
+    m = mujoco.MjModel.from_xml_path(str(exported / "a.xml"))
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    body = m.body("link3").id
+    geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == body]
+    tube = [g for g in geoms if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CYLINDER]
+    ball = [g for g in geoms if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE]
+    assert len(tube) == 1 and len(ball) == 1
+    t, b = tube[0], ball[0]
+    axis = d.geom_xmat[t].reshape(3, 3)[:, 2]  # a cylinder's axis: its local z
+    half = m.geom_size[t][1]
+    along = float(np.dot(d.geom_xpos[b] - d.geom_xpos[t], axis))
+    assert abs(along) - m.geom_size[b][0] > half + 1e-3  # clear of the end face by > 1 mm
+    assert np.allclose(d.geom_xpos[b], d.site("probe").xpos, atol=1e-12)
+
+
+def test_urdf_has_collision_geometry_and_joint_limits(exported):
+    import xml.etree.ElementTree as ET
+
+    from armcal.models.export.urdf import joint_limits
+
+    robot = ET.parse(exported / "a.urdf").getroot()
+    for link in robot.iter("link"):
+        vis = [v.find("geometry")[0] for v in link.findall("visual")]
+        col = [c.find("geometry")[0] for c in link.findall("collision")]
+        assert [(g.tag, g.attrib) for g in vis] == [(g.tag, g.attrib) for g in col]
+    assert sum(len(link.findall("collision")) for link in robot.iter("link")) >= 5
+    for j in robot.iter("joint"):
+        lim = j.find("limit")
+        if j.get("type") == "fixed":
+            continue
+        effort, velocity = joint_limits(j.get("type"))
+        assert float(lim.get("effort")) == effort > 0
+        assert float(lim.get("velocity")) == velocity > 0

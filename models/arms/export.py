@@ -29,6 +29,8 @@ from armcal.calib.io.atomic import atomic_write_text
 from armcal.calib.kinematics.arm import ArmDescription, rpy_from_matrix, transform
 from armcal.calib.kinematics.fastfk import collapse
 from armcal.calib.kinematics.general import motion_frames
+from armcal.models.export.stage import add_stage
+from armcal.models.export.urdf import joint_limits
 
 PLACEHOLDER_MASS = 1e-3  # [kg]: MuJoCo needs a mass on every moving body
 
@@ -94,8 +96,9 @@ def _new_urdf(arm: ArmDescription, origins, tool, name: str) -> str:
         ET.SubElement(el, "child", link=links[j + 1])
         _set_origin(el, origins[j])
         ET.SubElement(el, "axis", xyz=" ".join(repr(float(v)) for v in js.axis))
-        ET.SubElement(el, "limit", lower=repr(js.lower), upper=repr(js.upper), effort="0",
-                      velocity="0")
+        effort, velocity = joint_limits(js.kind)
+        ET.SubElement(el, "limit", lower=repr(js.lower), upper=repr(js.upper),
+                      effort=repr(effort), velocity=repr(velocity))
         link = ET.SubElement(robot, "link", name=links[j + 1])
         if js.mass is not None:
             inertial = ET.SubElement(link, "inertial")
@@ -146,6 +149,8 @@ def mjcf_text(model, params, name: str = "calibrated") -> str:
         body.inertia = [1e-6, 1e-6, 1e-6]
         parent = body
     parent.add_site(name=arm.tool_link, pos=tool[:3, 3], quat=quat(tool[:3, :3]))
+    reach = float(sum(np.linalg.norm(T[:3, 3]) for T in origins) + np.linalg.norm(tool[:3, 3]))
+    add_stage(spec, min(0.0, float(origins[0][2, 3])), reach)  # the floor under the base
     spec.compile()
     return spec.to_xml()
 

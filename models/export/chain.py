@@ -91,6 +91,8 @@ class ArmExport:
     probe_radius: float
     carried: dict
     notes: tuple[str, ...]
+    floor_z: float = 0.0  # [m] the column's foot: where the floor goes
+    reach: float = 1.0  # [m] the arm's extent from the column axis (the floor's size)
 
 
 # ------------------------------------------------------------------------------- the chain
@@ -199,20 +201,31 @@ def _body_parts(arm: ArmData, frames, probe_radius):
         link = arm.links[j - 1]
         end = frames[j + 1][:3, 3]
         vis, parts = [], [point_mass(hm[j - 1], hd[j - 1], np.zeros(3))] if j > 1 else []
-        if np.linalg.norm(end) > 1e-4:  # no tube (and no mass) for a sub-0.1 mm link
-            vis.append(Visual("cylinder", np.zeros(3), end, link.outer_diameter / 2,
+        tube_end = _tube_end(end, probe_radius) if j == 3 else end
+        if np.linalg.norm(tube_end) > 1e-4:  # no tube for a sub-0.1 mm link
+            vis.append(Visual("cylinder", np.zeros(3), tube_end, link.outer_diameter / 2,
                               tuple(link.material.rgba)))
+        if np.linalg.norm(end) > 1e-4:  # its mass: the whole link, stylus included
             parts.append(tube_mass(link.outer_diameter / 2, link.inner_diameter / 2,
                                    np.zeros(3), end, link.material.density))
         if j == 3:
             u = end / max(np.linalg.norm(end), 1e-12)
             vis.append(Visual("sphere", end, None, probe_radius, (0.9, 0.1, 0.1, 1.0), 0))
-            vis.append(Visual("capsule", end - STYLUS_LENGTH * u, end - 0.5 * probe_radius * u,
+            vis.append(Visual("capsule", tube_end, end - 0.5 * probe_radius * u,
                               STYLUS_RADIUS, (0.6, 0.6, 0.65, 1.0)))
             parts.append(point_mass(hm[3], hd[3], end))
         visuals.append(vis)
         masses.append(MassProperties.combine(parts))
     return visuals, masses
+
+
+def _tube_end(end: np.ndarray, probe_radius: float) -> np.ndarray:
+    """Where link 3's tube stops [m, link-3 frame]: STYLUS_LENGTH short of the probe centre
+    ``end`` (the stylus spans the gap, the ball sits wholly outside the tube), or at the
+    joint for a link shorter than that."""
+    n = float(np.linalg.norm(end))
+    keep = max(n - max(STYLUS_LENGTH, 2 * probe_radius), 0.0)
+    return end * (keep / n) if n > 0 else end
 
 
 def _world_visuals(arm: ArmData):
@@ -245,4 +258,9 @@ def arm_export(cal: Calibration, source: str, probe_radius: float = DEFAULT_PROB
     name = f"armcal_{'true' if truth else 'calibrated'}_{model.name.replace('+', '_plus')}"
     return ArmExport(name, frames, axes, gain, joint_ranges(), (tuple(_world_visuals(arm)),
                      *(tuple(v) for v in visuals)), tuple(masses), probe_radius, carried,
-                     notes)
+                     notes, floor_z=float(arm.column_z[0]), reach=_reach(frames))
+
+
+def _reach(frames: np.ndarray) -> float:
+    """Sum of the segment lengths [m]: no point of the arm is farther from its base."""
+    return float(sum(np.linalg.norm(K[:3, 3]) for K in frames))

@@ -1,6 +1,7 @@
 """The exported arm as MJCF, built with ``mujoco.MjSpec``.
 
-Body ``carriage`` sits at K_0 with slide ``d0``; ``link1..3`` at K_1..K_3 (in the parent's
+A floor and a light (:mod:`armcal.models.export.stage`) make it render lit. Body
+``carriage`` sits at K_0 with slide ``d0``; ``link1..3`` at K_1..K_3 (in the parent's
 frame) with hinges ``theta1..3``; site ``probe`` at K_4 in ``link3``. ``<custom>`` holds
 ``armcal_joint_gain`` (numeric, 4: qpos = gain x reading) and ``armcal_carried`` (text: the
 carried terms as JSON). ``spec.compiler.savecompiled = False`` makes ``to_xml`` write the
@@ -16,6 +17,7 @@ import numpy as np
 from armcal.models.builder import quat
 
 from .chain import JOINTS, ArmExport, Visual, carried_json
+from .stage import add_stage
 
 GAIN_NUMERIC, CARRIED_TEXT = "armcal_joint_gain", "armcal_carried"
 _GEOM = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
@@ -62,6 +64,7 @@ def build_spec(ex: ArmExport) -> mujoco.MjSpec:
     K = ex.frames[4]
     parent.add_site(name="probe", pos=K[:3, 3], quat=quat(K[:3, :3]),
                     size=[ex.probe_radius, 0, 0])
+    add_stage(spec, ex.floor_z, ex.reach)
     spec.add_numeric(name=GAIN_NUMERIC, data=[float(g) for g in ex.gain], size=4)
     spec.add_text(name=CARRIED_TEXT, data=carried_json(ex.carried))
     return spec

@@ -6,7 +6,9 @@ frame of the same name. URDF writes rotations as roll-pitch-yaw (R = Rz(yaw) Ry(
 Rx(roll)); the atan2 extraction of :func:`rpy_of` reproduces the matrix to ~1e-15 even at pitch
 = +-90 deg (the DH chain of this arm is exactly there), far below what the tests require.
 
-The carried terms (joint map, scale, verbatim terms/loads) are in a comment
+Every visual shape is also a ``<collision>`` shape (the same primitive), and every joint has
+non-zero effort and velocity limits (:func:`joint_limits`: nominal values for a hand-moved
+arm). The carried terms (joint map, scale, verbatim terms/loads) are in a comment
 ``<!-- armcal-carried {JSON} -->`` inside ``<robot>`` and, for tools that drop comments, in a
 sidecar JSON ``ARM.urdf.armcal.json`` with the same content.
 """
@@ -23,6 +25,18 @@ from .chain import JOINT_MAP_RULE, JOINTS, ArmExport, Visual, carried_json
 
 LINKS = ("base_link", "carriage", "link1", "link2", "link3", "probe")
 CARRIED_TAG = "armcal-carried"
+#: joint limits URDF requires (a zero limit reads as "cannot move" in planners). An AACMM is
+#: moved by hand: nominal values, not measured ones (docs/export-model.md): [N] and [m/s] for
+#: the prismatic column, [N m] and [rad/s] for the revolute joints
+EFFORT_PRISMATIC_N, VELOCITY_PRISMATIC_M_S = 100.0, 0.5
+EFFORT_REVOLUTE_NM, VELOCITY_REVOLUTE_RAD_S = 20.0, 3.0
+
+
+def joint_limits(kind: str) -> tuple[float, float]:
+    """(effort, velocity) written for a ``prismatic`` or ``revolute`` joint."""
+    if kind == "prismatic":
+        return EFFORT_PRISMATIC_N, VELOCITY_PRISMATIC_M_S
+    return EFFORT_REVOLUTE_NM, VELOCITY_REVOLUTE_RAD_S
 
 
 def sidecar_path(urdf_path: str) -> str:
@@ -44,7 +58,16 @@ def _origin(parent, xyz, rpy) -> None:
 
 
 def _visual(link, v: Visual, k: int) -> None:
-    el = ET.SubElement(link, "visual")
+    """The shape as a ``<visual>`` (with its colour) and the same shape as a ``<collision>``."""
+    _shape(link, "visual", v)
+    el = link.findall("visual")[-1]
+    mat = ET.SubElement(el, "material", name=f"{link.get('name')}_{k}")
+    ET.SubElement(mat, "color", rgba=_f(v.rgba))
+    _shape(link, "collision", v)
+
+
+def _shape(link, tag: str, v: Visual) -> None:
+    el = ET.SubElement(link, tag)
     geo = ET.Element("geometry")
     if v.kind == "sphere":
         _origin(el, v.a, (0, 0, 0))
@@ -54,8 +77,6 @@ def _visual(link, v: Visual, k: int) -> None:
         _origin(el, (a + b) / 2, rpy_of(rotation_z_to(b - a)))
         ET.SubElement(geo, "cylinder", radius=_f([v.radius]), length=_f([np.linalg.norm(b - a)]))
     el.append(geo)
-    mat = ET.SubElement(el, "material", name=f"{link.get('name')}_{k}")
-    ET.SubElement(mat, "color", rgba=_f(v.rgba))
 
 
 def _inertial(link, mp) -> None:
@@ -77,7 +98,9 @@ def _joint(robot, j: int, origin: np.ndarray, axis: np.ndarray, ex: ArmExport) -
     if j < 4:
         ET.SubElement(el, "axis", xyz=_f(axis))
         lo, hi = ex.gain[j] * ex.ranges[j]
-        ET.SubElement(el, "limit", lower=_f([lo]), upper=_f([hi]), effort="0", velocity="0")
+        effort, velocity = joint_limits(kind)
+        ET.SubElement(el, "limit", lower=_f([lo]), upper=_f([hi]), effort=_f([effort]),
+                      velocity=_f([velocity]))
 
 
 def urdf_text(ex: ArmExport) -> str:
