@@ -9,6 +9,9 @@ import sys
 
 #: (label, key, baseline key or None, ratio key or None, unit, aim)
 ROWS = (
+    ("armcal --version", "cli_startup_seconds", "import_numpy_seconds",
+     "cli_startup_vs_import_numpy", "s", "≤ 3× import numpy"),
+    ("calibrate, README example", "calibrate_example_seconds", None, None, "s", "≤ 1.5"),
     ("FK, 10⁵ configurations", "fk_tips_per_s", "fk_numpy_4x4_tips_per_s",
      "fk_speedup_vs_numpy_4x4", "tips/s", "≥ 5e7"),
     ("population FK, 40 × 40", "fk_population_tips_per_s",
