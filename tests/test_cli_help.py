@@ -89,3 +89,19 @@ def test_an_unknown_builtin_name_lists_the_names(capsys, tmp_path):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and ", ".join(builtin_scenarios()) in err[0]
     assert not (tmp_path / "r").exists() and not (tmp_path / "a.mcap").exists()
+
+
+def test_report_prints_its_steps_on_a_terminal_and_one_line_at_the_end(tmp_path, capsys,
+                                                                        monkeypatch):
+    import sys
+
+    from test_report_figures import suite_run_folder
+
+    d = tmp_path / "smoke"
+    suite_run_folder(d, "smoke")
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    assert main(["report", str(d)]) == 0
+    err = capsys.readouterr().err.splitlines()
+    steps = [x for x in err if x.startswith("armcal report: [")]
+    assert len(steps) >= 4 and "reading the results" in steps[0]
+    assert err[-1].startswith(f"armcal report: {d / 'report.md'} and {d / 'report.html'}")

@@ -197,7 +197,9 @@ def test_format_1_reads_with_a_warning(tmp_path, capsys):
     code = main(["export", str(V1), "--csv", str(tmp_path / "p.csv")])
     err = capsys.readouterr().err
     assert code == 0
-    assert err.startswith("armcal: warning: ") and len(err.strip().splitlines()) == 1
+    lines = err.strip().splitlines()  # the warning on one line, then export's summary
+    assert len(lines) == 2 and lines[0].startswith("armcal: warning: ")
+    assert lines[1].startswith(f"armcal export: {V1}: 120 touches -> probes ")
 
 
 def test_format_1_and_2_of_the_same_run_read_the_same(tmp_path):

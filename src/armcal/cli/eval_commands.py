@@ -82,16 +82,19 @@ def cmd_suite(args) -> int:
 
 
 def cmd_report(args) -> int:
-    """`armcal report DIR`: the steps on stderr as it runs, then one line naming the files."""
+    """`armcal report DIR`: on a terminal, its steps on stderr as it runs (elsewhere, e.g. a
+    log, only the outcome: bad input stays one line); then one line naming the files."""
     import time
 
     from armcal.evaluation.reports.report import write_report
 
     t0 = time.perf_counter()
+    shown = sys.stderr.isatty()
 
     def progress(message: str) -> None:
-        print(f"armcal report: [{time.perf_counter() - t0:5.1f} s] {message}",
-              file=sys.stderr, flush=True)
+        if shown:
+            print(f"armcal report: [{time.perf_counter() - t0:5.1f} s] {message}",
+                  file=sys.stderr, flush=True)
 
     path = write_report(args.dir, progress)
     n_png = len(list(Path(path).parent.glob("*.png")))

@@ -112,9 +112,15 @@ def compare_sentence(records: list[dict], field: str) -> str | None:
     x, lo, hi, n = paired_ratio(a_recs, b_recs, "heldout_rms_um")
     if not n:
         return text + "."
+    verdict = ""
+    if math.isfinite(lo):
+        verdict = ("; lower at 95 %" if hi < 1 else
+                   "; not distinguishable from it at 95 % (the interval includes 1)"
+                   if lo <= 1 else "; higher at 95 %: the winner of most configurations "
+                   "is not the lowest over all")
     return (text + f"; over the {n} datasets both ran on, its RMS held-out error is "
             f"{x:#.3g}×{_interval(lo, hi, '{:#.3g}')} that of the runner-up, "
-            f"{json.loads(second)} (paired, 95 % bootstrap).")
+            f"{json.loads(second)} (paired, 95 % bootstrap){verdict}.")
 
 
 def axis_sentence(records: list[dict], key: str, best: list[dict]) -> str:
@@ -166,8 +172,8 @@ def floor_sentence(records: list[dict], best: list[dict]) -> str | None:
     return (f"**How close to the floor?** The best configuration, {_config_name(best)}, "
             f"has {heldout_text(best)} held-out RMS, {ratio:#.3g}×"
             f"{_interval(lo, hi, '{:#.3g}')} its floor (pooled over {n} seeds, 95 % "
-            f"bootstrap); {near} of {total} configurations are within {NEAR_FLOOR:g}× their "
-            "floor (upper bound of the interval).")
+            f"bootstrap); configurations within {NEAR_FLOOR:g}× their floor (upper bound of "
+            f"the interval): {near} of {total}.")
 
 
 def headline(records: list[dict]) -> list[str]:

@@ -21,6 +21,8 @@ KEY = "armcal"
 #: the fields of a result line holding the provenance
 LINE_FIELDS = ("armcal_version", "armcal_commit")
 UNKNOWN = "unknown"
+#: who made a line or a suite.json that carries no provenance
+BEFORE = "an armcal before provenance was recorded"
 
 
 def _checkout() -> Path | None:
@@ -67,11 +69,11 @@ def describe(p: dict) -> str:
 
 def of_lines(records) -> dict[str, int]:
     """{description: number of result lines} of the armcal versions that made ``records``
-    (lines written before provenance was recorded count as 'unknown')."""
+    (lines written before provenance was recorded count as :data:`BEFORE`)."""
     out: dict[str, int] = {}
     for r in records:
-        d = describe({"version": r.get("armcal_version", UNKNOWN),
-                      "commit": r.get("armcal_commit", UNKNOWN)})
+        d = describe({"version": r["armcal_version"], "commit": r.get("armcal_commit", UNKNOWN)}) \
+            if "armcal_version" in r else BEFORE
         out[d] = out.get(d, 0) + 1
     return out
 
@@ -94,6 +96,6 @@ def provenance_lines(manifest: dict, records) -> list[str]:
     """The report's provenance paragraph."""
     made = manifest.get(KEY)
     lines = ", ".join(f"{n} by {d}" for d, n in sorted(of_lines(records).items()))
-    writer = describe(made) if made else "an armcal before provenance was recorded"
+    writer = describe(made) if made else BEFORE
     return [f"Provenance: suite.json written by {writer}; result lines: {lines}; this "
             f"report by {describe(current())}."]
