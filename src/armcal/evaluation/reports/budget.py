@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from armcal.evaluation.reports.figures import FLOOR_STYLE, floor_legend, save_png, series_style
+from armcal.evaluation.reports.figures import floor_legend, mark_floor, save_png, series_style
 from armcal.evaluation.reports.stats import mean_ci, percentile_ci
 from armcal.evaluation.reports.tables import natural_key
 
@@ -47,9 +47,8 @@ def budget_plots(records: list[dict], out: Path) -> list[tuple[str, str]]:
                                                       for s in st],
                         capsize=3, label=fam, **style)
             if key == "heldout_rms_um":  # the floor beside the held-out error
-                (line,) = ax.plot(xs, [mean_ci([r.get("floor_um") for r in by[x]])[0]
-                                       for x in xs], color=style["color"], **FLOOR_STYLE)
-                line._armcal_floor = True
+                mark_floor(ax, xs, [mean_ci([r.get("floor_um") for r in by[x]])[0]
+                                    for x in xs], style["color"])
         ax.set(xlabel="touch budget", ylabel=f"{title} [µm]", xscale="log", yscale="log",
                title=f"{title} vs budget (mean, 95 % CI over seeds)")
         ax.set_xticks(sorted({b for by in groups.values() for b in by}))

@@ -47,15 +47,34 @@ def series_style(n: int) -> list[dict]:
             for i, c in enumerate(series_colors(n))]
 
 
+def mark_floor(ax, x, floor, color, width: float | None = None) -> None:
+    """Draw a series' floor [same unit as the plot]: a dashed line in the series' colour
+    through the points ``x`` (numeric categories), or a black dash across each bar of
+    ``width`` (in the bar's colour it would not show)."""
+    import numpy as np
+
+    x, floor = np.asarray(x, float), np.asarray(floor, float)
+    if width is None:
+        ax.plot(x, floor, color=color, **FLOOR_STYLE)
+        ax._armcal_floor = "lines"
+    else:
+        ax.hlines(floor, x - width / 2, x + width / 2, colors="black", linestyles="--",
+                  linewidth=1.5, zorder=3)
+        ax._armcal_floor = "bars"
+
+
 def floor_legend(ax) -> None:
-    """The axes' legend, with one grey entry explaining the dashed floor lines (those
-    marked ``line._armcal_floor = True``) when any is drawn."""
+    """The axes' legend, with one grey entry explaining the dashed floors (drawn with
+    :func:`mark_floor`) when any is drawn."""
     from matplotlib.lines import Line2D
 
     handles, labels = ax.get_legend_handles_labels()
-    if any(getattr(line, "_armcal_floor", False) for line in ax.lines):
-        handles.append(Line2D([], [], color="0.4", **FLOOR_STYLE))
-        labels.append("floor (dashed, same colour)")
+    kind = getattr(ax, "_armcal_floor", None)
+    if kind:
+        handles.append(Line2D([], [], color="0.4" if kind == "lines" else "black",
+                              **FLOOR_STYLE))
+        labels.append("floor (dashed, same colour)" if kind == "lines" else
+                      "floor of each bar (dashed)")
     ax.legend(handles, labels, fontsize=7, ncol=2 if len(labels) > 8 else 1)
 
 

@@ -16,7 +16,7 @@ import math
 from collections import defaultdict
 from pathlib import Path
 
-from armcal.evaluation.reports.figures import FLOOR_STYLE, floor_legend, save_png, series_style
+from armcal.evaluation.reports.figures import floor_legend, mark_floor, save_png, series_style
 from armcal.evaluation.reports.stats import mean_ci
 from armcal.evaluation.reports.tables import (
     axis_name,
@@ -62,9 +62,7 @@ def by_category(ax, records, categories: list, category_of, series_keys, numeric
             ax.bar(x, [h[0] for h in held], width, yerr=[h[1] for h in held], capsize=3,
                    label=_series_label(key), color=style["color"])
         if any(math.isfinite(f) for f in floor):
-            (line,) = ax.plot(x, floor, color=style["color"],
-                              marker="_" if not numeric else None, ms=12, **FLOOR_STYLE)
-            line._armcal_floor = True
+            mark_floor(ax, x, floor, style["color"], None if numeric else width)
 
 
 def convergence_plot(plt, records, out: Path) -> list:
