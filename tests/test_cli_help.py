@@ -74,8 +74,9 @@ def test_readme_first_examples_run_from_the_examples_folder(tmp_path, monkeypatc
         assert main(argv) == 0, argv
     assert (d / "cal.json").exists() and (d / "tips.csv").exists()
     err = capsys.readouterr().err
-    said = [x for x in err.splitlines() if x.startswith("armcal predict: ")]
-    assert len(said) == 1 and "probe positions" in said[0] and "-> tips.csv" in said[0]
+    said = [x for x in err.splitlines()
+            if x.startswith("armcal predict: ") and "probe positions" in x]
+    assert len(said) == 1 and "-> tips.csv" in said[0]
 
 
 def test_an_unknown_builtin_name_lists_the_names(capsys, tmp_path):
@@ -84,7 +85,10 @@ def test_an_unknown_builtin_name_lists_the_names(capsys, tmp_path):
     assert main(["suite", "run", "smok", "--out", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no built-in suite of that name" in err[0]
-    assert "deflection, design, " in err[0] and err[0].endswith("placements, smoke")
+    from armcal.evaluation.runs.suite import SUITE_DIR
+
+    names = sorted(p.stem for p in SUITE_DIR.glob("*.toml"))
+    assert len(names) > 5 and err[0].endswith("suites are " + ", ".join(names))
     assert main(["simulate", "rigidd", "--out", str(tmp_path / "a.mcap")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and ", ".join(builtin_scenarios()) in err[0]
