@@ -98,6 +98,30 @@ def levenberg_marquardt(problem: Problem, u0: np.ndarray | None = None, *, callb
                   started=started, extra=extra)
 
 
+def refine(problem: Problem, u0: np.ndarray, *, callback=None, **options) -> CalibrationResult:
+    """LM on every unknown at once from ``u0`` (a solution of a nearby problem: the same
+    touches re-weighted), without the geometry-first stage of :func:`levenberg_marquardt`;
+    a term model's priors are estimated afresh at ``u0`` (``term_priors="auto"``) or left
+    off. ``problem`` is never changed."""
+    started = time.perf_counter()
+    opts = LMOptions.from_kwargs("lm", **options)
+    problem = problem.copy()
+    _check_start(problem, u0)
+    u = np.asarray(u0, dtype=float).copy()
+    if problem.model.compliance:
+        problem.set_reference(u)
+    if problem.model.terms:
+        problem.set_priors(estimate_priors(problem, u) if opts.term_priors == "auto" else None)
+    run = _Iterations(problem, opts, callback, [], 0, 0, started)
+    u = run.until_converged(u)
+    if problem.model.compliance:
+        problem.set_reference(u)
+    extra = ({"term_priors": problem.priors.to_json()} if problem.priors is not None else {})
+    return finish(problem, u, method="lm", status=run.status, message=run.message,
+                  iterations=run.it, evaluations=run.nfev, history=run.history,
+                  started=started, extra=extra)
+
+
 def _check_start(problem: Problem, u0) -> None:
     if u0 is not None and np.shape(u0) != (problem.n_unknowns,):
         raise ArmcalError(f"lm: u0 must have shape ({problem.n_unknowns},) for this problem "

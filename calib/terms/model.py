@@ -21,6 +21,12 @@ Terms (canonical names; a spec lists them sorted, comma-separated, after a colon
     see :mod:`calib.terms.elastic`. Parameters ``elastic.<joint>.gain`` [urad/(N m)] when
     every link has a mass, else the lumped ``elastic.<joint>.<link>.hx|hy|hz`` [urad].
 
+``elastic3`` (arms with every link's mass)
+    Three-axis joint compliance: ``elastic``'s torsion gain plus two small rotations about
+    the joint frame's axes perpendicular to the joint axis, each a gain times the gravity
+    moment along that axis (:mod:`calib.terms.elastic`). Parameters ``elastic.<joint>.gain``,
+    ``elastic.<joint>.bend_a``, ``elastic.<joint>.bend_b`` [urad/(N m)]. Not with ``elastic``.
+
 On a general arm (:mod:`calib.kinematics.general`) the encoder term covers every revolute
 joint (``encoder.<joint>.a1`` ...) and adds ``encoder.<joint>.scale`` to every prismatic
 joint without a scale; compliance bends every link (``compliance.<joint>.bend_a`` ...) and
@@ -44,7 +50,7 @@ from ..kinematics.general import GENERAL_MODELS, general_model
 from ..kinematics.models import MODELS, KinematicModel, ParameterTable
 from ..kinematics.parameters import Parameter
 from .compliance import COLUMNS_PER_LINK, LINKS, PARAMS, compliance_basis
-from .elastic import elastic_basis, elastic_columns
+from .elastic import bending_axes, elastic_basis, elastic_columns
 from .loads import Loads
 
 #: the highest encoder harmonic a spec may name (``encoder1`` .. ``encoder8``; one digit)
@@ -58,7 +64,7 @@ MAX_HARMONIC_GENERAL = 256
 
 def valid_terms_text(general: bool = False) -> str:
     if general:
-        return (f"compliance, elastic, encoder (= encoder2), encoderK (K = 1 .. "
+        return (f"compliance, elastic, elastic3, encoder (= encoder2), encoderK (K = 1 .. "
                 f"{MAX_HARMONIC_GENERAL})")
     return f"compliance, encoder (= encoder2), encoder1 .. encoder{MAX_HARMONIC}"
 
@@ -83,7 +89,7 @@ def canonical_spec(spec: str, general: bool = False):
         return base, (), 0, False
     raw = [t.strip() for t in rest.split(",")]
     harmonics, found = 0, set()
-    singles = ("elastic", "compliance") if general else ("compliance",)
+    singles = ("elastic", "elastic3", "compliance") if general else ("compliance",)
     for t in raw:
         m = (_ENCODER_GENERAL if general else _ENCODER).match(t)
         if m and m.group(1) and int(m.group(1)) > MAX_HARMONIC_GENERAL:
@@ -96,6 +102,9 @@ def canonical_spec(spec: str, general: bool = False):
             what = "repeated" if (t in singles or m) else "unknown"
             raise ArmcalError(f"model spec {spec!r}: {what} term {t!r}; valid terms: "
                               f"{valid_terms_text(general)} (each at most once)")
+    if {"elastic", "elastic3"} <= found:
+        raise ArmcalError(f"model spec {spec!r}: give elastic or elastic3, not both (elastic3 "
+                          "includes elastic's torsion gains)")
     terms = tuple(sorted(list(found) + ([f"encoder{harmonics}"] if harmonics else [])))
     return f"{base}:{','.join(terms)}", terms, harmonics, "compliance" in found
 
@@ -117,12 +126,16 @@ def _encoder_parameters(base: KinematicModel, K: int) -> list[Parameter]:
     return out
 
 
-def _elastic_parameters(base: KinematicModel) -> list[Parameter]:
+def _elastic_parameters(base: KinematicModel, three_axis: bool = False) -> list[Parameter]:
     """One per basis column of :func:`calib.terms.elastic.elastic_columns`."""
     names, out = base.joint_names, []
-    for col in elastic_columns(base.arm):
+    for col in elastic_columns(base.arm, three_axis):
         j = names[col.joint]
-        if col.link < 0:
+        if col.bend >= 0:
+            b = "ab"[col.bend]
+            out.append(Parameter(f"elastic.{j}.bend_{b}", -1, f"bend_{b}_urad_per_n_m",
+                                 "compliance", ("elastic", j)))
+        elif col.link < 0:
             out.append(Parameter(f"elastic.{j}.gain", -1, "gain_urad_per_n_m", "compliance",
                                  ("elastic", j)))
         else:
@@ -150,26 +163,53 @@ def _compliance_parameters(base) -> list[Parameter]:
                       ("compliance", names[j])) for j in compliance_links(base) for p in PARAMS]
 
 
-def _assemble(base: KinematicModel, K: int, compliance: bool, elastic: bool = False):
+def _bending_ops(base: KinematicModel, j: int, op_index: int, pa: int, pb: int,
+                 ca: int, cb: int) -> list[Op]:
+    """The ops of elastic3's bending of joint j, inserted just after its motion op
+    ``op_index``: rotations about the joint frame's e_a, e_b (parameters pa, pb times basis
+    columns ca, cb) through the joint's origin, written in the op's own frame (a constant
+    rotation C and offset d from the model's frame to the arm's joint frame at the nominal):
+    ``T(d) Rx Ry Rz T(-d)`` with the rotation vector C (e_a pa B_ca + e_b pb B_cb)."""
+    q0 = np.zeros((1, base.n_joints))
+    R_op, o_op, _ = base.chain.poses_after(base.nominal_params, q0, [op_index])
+    R_j, o_j, _ = base.arm.joint_frames(q0)
+    C = R_op[0, 0].T @ R_j[j, 0] @ bending_axes(base.arm.joints[j].axis)  # (3, 2)
+    d = R_op[0, 0].T @ (o_j[j, 0] - o_op[0, 0])
+    shift = [Op(TRANS, a, const=float(d[a])) for a in range(3) if abs(d[a]) > 1e-15]
+    turns = [Op(ROT, a, basis=tuple((p, c, float(C[a, i])) for i, (p, c) in
+                                    enumerate(((pa, ca), (pb, cb))) if abs(C[a, i]) > 1e-15))
+             for a in range(3) if np.any(np.abs(C[a]) > 1e-15)]
+    back = [Op(TRANS, a, const=-float(d[a])) for a in range(3) if abs(d[a]) > 1e-15]
+    return shift + turns + back
+
+
+def _assemble(base: KinematicModel, K: int, compliance: bool, elastic: bool = False,
+              elastic3: bool = False):
     """(parameters, chain, n_encoder_columns) of the base model with the terms. Basis
     columns: the encoder harmonics, then compliance, then elasticity."""
+    if elastic3 and not base.arm.has_masses:
+        raise ArmcalError(f"{base.arm.source}: the elastic3 term needs every link's mass "
+                          "(<inertial>, mass_kg); this arm file has none for some (use the "
+                          "elastic term, whose lumped coefficients need no masses, or an arm "
+                          "file with masses, e.g. --arm panda)")
     params = list(base.parameters)
     idx0 = len(params)
     comp = _compliance_parameters(base) if compliance else []
     enc = _encoder_parameters(base, K) if K else []
-    ela = _elastic_parameters(base) if elastic else []
+    ela = _elastic_parameters(base, elastic3) if (elastic or elastic3) else []
     params += comp + enc + ela
     index = {p.name: i for i, p in enumerate(params)}
     revolute = _revolute(base)
     n_enc_cols = 2 * K * len(revolute)
     links = compliance_links(base)
     n_comp_cols = COLUMNS_PER_LINK * len(links) if compliance else 0
-    ela_cols = {}
-    for c, col in enumerate(elastic_columns(base.arm) if elastic else ()):
-        ela_cols.setdefault(col.joint, []).append((idx0 + len(comp) + len(enc) + c,
-                                                   n_enc_cols + n_comp_cols + c, 1.0))
+    ela_cols, bend_cols = {}, {}
+    cols = elastic_columns(base.arm, elastic3) if (elastic or elastic3) else ()
+    for c, col in enumerate(cols):
+        entry = (idx0 + len(comp) + len(enc) + c, n_enc_cols + n_comp_cols + c, 1.0)
+        (bend_cols if col.bend >= 0 else ela_cols).setdefault(col.joint, []).append(entry)
     ops: list[Op] = []
-    for op in base.chain.ops:
+    for k_op, op in enumerate(base.chain.ops):
         j = op.joint
         name = base.joint_names[j] if j >= 0 else ""
         if K and j >= 0 and base.joint_kinds[j] == "prismatic" and op.scale < 0:
@@ -184,6 +224,9 @@ def _assemble(base: KinematicModel, K: int, compliance: bool, elastic: bool = Fa
         if bterms:
             op = replace(op, basis=tuple(bterms))
         ops.append(op)
+        if j >= 0 and j in bend_cols:
+            (pa, ca, _), (pb, cb, _) = bend_cols[j]
+            ops += _bending_ops(base, j, k_op, pa, pb, ca, cb)
         if compliance and op.joint in links:
             j = op.joint
             pidx = [index[comp[PARAMS.index(p) + len(PARAMS) * links.index(j)].name]
@@ -236,6 +279,7 @@ class TermModel(ParameterTable):
     n_encoder_columns: int
     loads: Loads | None = None
     elastic: bool = False
+    elastic3: bool = False
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -287,8 +331,8 @@ class TermModel(ParameterTable):
                                      derivative, compliance_links(self.base))
             parts.append(B)
             dparts.append(dB)
-        if self.elastic:
-            B, dB = elastic_basis(self.arm, joints, derivative)
+        if self.elastic or self.elastic3:
+            B, dB = elastic_basis(self.arm, joints, derivative, self.elastic3)
             parts.append(B)
             dparts.append(dB)
         B = np.concatenate(parts, axis=1)
@@ -359,10 +403,10 @@ def _general_term_model(arm, canonical: str) -> TermModel:
     if hit is None or hit[0] is not arm:
         spec, terms, K, comp = canonical_spec(canonical, general=True)
         base = general_model(arm, spec.partition(":")[0])
-        elastic = "elastic" in terms
-        params, chain, n_enc = _assemble(base, K, comp, elastic)
+        elastic, elastic3 = "elastic" in terms, "elastic3" in terms
+        params, chain, n_enc = _assemble(base, K, comp, elastic, elastic3)
         hit = _GENERAL_TERMS[key] = (arm, TermModel(spec, base, terms, K, comp, params, chain,
-                                                    n_enc, None, elastic))
+                                                    n_enc, None, elastic, elastic3))
     return hit[1]
 
 
