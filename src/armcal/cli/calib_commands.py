@@ -227,8 +227,18 @@ def cmd_calibrate(args) -> int:
     if args.loss != "linear":
         options["loss"] = args.loss
         options["f_scale"] = args.loss_scale_um * 1e-6
-    res = calibrate(problem, args.method, seed=args.seed, callback=progress, **options)
-    cal = result_to_calibration(res, problem, args, nominal_src)
+    extra = None
+    if getattr(args, "weights", "unit") == "per-artifact":
+        from armcal.calib.solvers.variance import calibrate_per_artifact
+
+        res, sigmas, outer = calibrate_per_artifact(problem, args.method, seed=args.seed,
+                                                    callback=progress, **options)
+        problem = res.problem
+        extra = {"weights": "per-artifact", "variance_iterations": outer,
+                 "artifact_sigma_um": {k: v * 1e6 for k, v in sigmas.items()}}
+    else:
+        res = calibrate(problem, args.method, seed=args.seed, callback=progress, **options)
+    cal = result_to_calibration(res, problem, args, nominal_src, extra)
     write_calibration(args.out, cal)
     if verbose:
         what = f"{len(problem.sphere_labels)} spheres"

@@ -21,6 +21,7 @@ from armcal.cli.arms import add_arm_args
 from armcal.cli.checks import SEED, WORKERS, OneLineParser, integer, number, print_warning
 
 from .plan_commands import add_parser as add_plan_parser
+from .realdata_commands import add_parser as add_real_data_parser
 
 
 def _add_problem_args(p: argparse.ArgumentParser) -> None:
@@ -58,6 +59,9 @@ def _calibrate_parser(sub) -> None:
                    help="method option, repeatable (e.g. --option population=80 "
                         "--option crossover=uniform); values are JSON or plain strings")
     p.add_argument("--seed", type=SEED, default=0)
+    p.add_argument("--weights", default="unit", choices=["unit", "per-artifact"],
+                   help="per-artifact: one noise level per artifact label estimated with the "
+                        "fit (variance components), lengths as near-constraints (docs/real-data.md)")
     p.add_argument("--out", required=True, help="calibration JSON to write")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--progress-every", type=integer(1), default=10)
@@ -176,6 +180,7 @@ def parser() -> argparse.ArgumentParser:
     _sim_parsers(sub)
     _evaluation_parsers(sub)
     add_plan_parser(sub)
+    add_real_data_parser(sub)
     return ap
 
 
@@ -201,6 +206,7 @@ COMMANDS = {
     "reproduce-paper": ("eval_commands", "cmd_reproduce_paper"),
     "plan": ("plan_commands", "cmd_plan"),
     "import": ("import_commands", "cmd_import"),
+    "real-data": ("realdata_commands", "cmd_real_data"),
 }
 
 
