@@ -84,30 +84,60 @@ def test_nominal_and_peer_reproduce_the_published_figures(unit, nominal, peer):
             assert np.round(got).tolist() == list(want), (arm, spec, got)
 
 
-def test_lopo_on_a_synthetic_unit_with_a_known_truth(tmp_path):
-    """A synthetic Panda with rpy:elastic3 errors (geometry ~0.1-1 mm, gains 20-60 urad/(N m))
-    and 1 urad reading noise, four positions: the true model family held out is at the
-    truth's own consistency (what the noise leaves), with a near-zero distance error; plain
-    rpy is far worse; the nominal worse still."""
+SYNTHETIC_SOCKETS = np.array([[0.5, 0.0, 0.2], [0.5, 0.05, 0.2], [0.4, -0.3, 0.1],
+                              [0.45, -0.3, 0.1], [0.3, 0.4, 0.3], [0.3, 0.45, 0.3],
+                              [0.6, 0.2, 0.05], [0.6, 0.25, 0.05]])
+
+
+def _synthetic_unit(tmp_path, spec, positions, per, seed=11):
+    """(folder, model, true params) of a synthetic Panda with ``spec``'s errors (geometry
+    ~0.1-1 mm; terms 20-60 urad/(N m)) and 1 urad reading noise, written as a MUKCa unit."""
     arm = load_arm("panda")
-    m = get_model("rpy:elastic3", arm)
-    rng = np.random.default_rng(11)
-    x = m.nominal(perturb_model(m.base, m.base.nominal_params, rng))
-    x[m.n_base:] = rng.uniform(20, 60, m.n_params - m.n_base) * 1e-6
-    sockets = np.array([[0.5, 0.0, 0.2], [0.5, 0.05, 0.2], [0.4, -0.3, 0.1],
-                        [0.45, -0.3, 0.1], [0.3, 0.4, 0.3], [0.3, 0.45, 0.3],
-                        [0.6, 0.2, 0.05], [0.6, 0.25, 0.05]])
-    names = [f"pos{k}/hole_{h}" for k in range(4) for h in (0, 1)]
-    s = point_touches(m, x, sockets, 20, rng, arm.ranges, angle_noise=1e-6, labels=names)
+    m = get_model(spec, arm)
+    rng = np.random.default_rng(seed)
+    if m.terms:
+        x = m.nominal(perturb_model(m.base, m.base.nominal_params, rng))
+        x[m.n_base:] = rng.uniform(20, 60, m.n_params - m.n_base) * 1e-6
+    else:
+        x = perturb_model(m, m.nominal_params, rng)
+    names = [f"pos{k}/hole_{h}" for k in range(positions) for h in (0, 1)]
+    s = point_touches(m, x, SYNTHETIC_SOCKETS[: 2 * positions], per, rng, arm.ranges,
+                      angle_noise=1e-6, labels=names)
     folder = tmp_path / "synthetic"
     write_mukca_unit(folder, s.data, {f"pos{k}": (names[2 * k], names[2 * k + 1])
-                                      for k in range(4)})
+                                      for k in range(positions)})
+    return folder, m, x
+
+
+def _truth_consistency(folder, m, x) -> float:
+    unit = lopo.load_unit(str(folder), 7)
+    return float(np.mean([lopo._score(unit, p, lambda q: m.tips(x, q))["consistency_um"]
+                          for p in unit.positions]))
+
+
+def test_lopo_of_the_true_model_family_is_at_the_noise_level(tmp_path):
+    """A synthetic unit with rpy errors: rpy held out scores as the truth itself does (the
+    1 urad reading noise, ~1 um), with a distance error of a few um; the nominal is worse by
+    orders of magnitude."""
+    folder, m, x = _synthetic_unit(tmp_path, "rpy", 3, 12)
+    todo = lopo.tasks("panda", None, [str(folder)], ["rpy"], "unit")
+    rows = {r["spec"]: r for r in summary_rows(lopo.run_tasks(todo))}
+    own = _truth_consistency(folder, m, x)
+    assert own < rows["rpy"]["consistency_um"] < 1.5 * own
+    assert rows["rpy"]["abs_distance_error_um"] < 5.0
+    assert rows["nominal"]["consistency_um"] > 100 * rows["rpy"]["consistency_um"]
+
+
+@pytest.mark.slow
+def test_lopo_on_a_synthetic_unit_with_a_known_truth(tmp_path):
+    """A synthetic Panda with rpy:elastic3 errors, four positions: the true model family
+    held out is at the truth's own consistency (what the noise leaves), with a near-zero
+    distance error; plain rpy is far worse; the nominal worse still."""
+    folder, m, x = _synthetic_unit(tmp_path, "rpy:elastic3", 4, 20)
     todo = lopo.tasks("panda", None, [str(folder)], ["rpy", "rpy:elastic3"], "per-artifact")
     recs = lopo.run_tasks(todo)
     rows = {r["spec"]: r for r in summary_rows(recs)}
-    unit = lopo.load_unit(str(folder), 7)
-    own = np.mean([lopo._score(unit, p, lambda q: m.tips(x, q))["consistency_um"]
-                   for p in unit.positions])
+    own = _truth_consistency(folder, m, x)
     got = rows["rpy:elastic3"]
     assert got["consistency_um"] < 1.5 * own, (got, own)
     assert got["abs_distance_error_um"] < 3.0
