@@ -61,7 +61,8 @@ def _calibrate_parser(sub) -> None:
     p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--weights", default="unit", choices=["unit", "per-artifact"],
                    help="per-artifact: one noise level per artifact label estimated with the "
-                        "fit (variance components), lengths as near-constraints (docs/real-data.md)")
+                        "fit (variance components), lengths as near-constraints "
+                        "(docs/real-data.md)")
     p.add_argument("--out", required=True, help="calibration JSON to write")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--progress-every", type=integer(1), default=10)

@@ -74,6 +74,10 @@ def _fmt(v, digits: int = 0) -> str:
     return str(v)
 
 
+PAIRED = (("d_consistency_vs_peer_um", "se_d_consistency_um"),
+          ("d_abs_distance_vs_peer_um", "se_d_abs_distance_um"))
+
+
 def _pm(row, d, se) -> str:
     return "-" if row[d] is None else f"{row[d]:+.0f} ± {row[se]:.0f}"
 
@@ -90,8 +94,7 @@ def sentences(rows: list[dict]) -> list[str]:
                    f"{row['consistency_um']:.0f} um consistency / "
                    f"{row['abs_distance_error_um']:.0f} um |distance error| against the peer's "
                    f"{peer['consistency_um']:.0f} / {peer['abs_distance_error_um']:.0f} um "
-                   f"(paired differences {_pm(row, 'd_consistency_vs_peer_um', 'se_d_consistency_um')}"
-                   f" and {_pm(row, 'd_abs_distance_vs_peer_um', 'se_d_abs_distance_um')} um, "
+                   f"(paired differences {_pm(row, *PAIRED[0])} and {_pm(row, *PAIRED[1])} um, "
                    f"mean ± standard error over {row['positions']} positions): {verdict} the "
                    "peer on both.")
     return out
@@ -143,8 +146,8 @@ def picture_png(records: list[dict], out) -> None:
 
     units = list(dict.fromkeys(r["unit"] for r in records))
     specs = [s for s in dict.fromkeys(r["spec"] for r in records) if s != NOMINAL]
-    fig, axes = plt.subplots(2, len(units), figsize=(max(7.0, 1.0 + 0.75 * len(specs) * len(units)), 7.5),
-                             squeeze=False)
+    width = max(7.0, 1.0 + 0.75 * len(specs) * len(units))
+    fig, axes = plt.subplots(2, len(units), figsize=(width, 7.5), squeeze=False)
     metrics = (("consistency_um", "held-out consistency [µm]"),
                ("distance_error_um", "held-out |distance error| [µm]"))
     for c, unit in enumerate(units):
