@@ -157,22 +157,8 @@ def _noise(args, option: str, arm=None) -> np.ndarray | None:
 
 def result_to_calibration(res: CalibrationResult, problem: Problem, args, nominal_src: str,
                           extra_fit: dict | None = None) -> Calibration:
-    fit = {
-        "method": res.method,
-        "status": res.status,
-        "message": res.message,
-        "rms_um": res.rms_um,
-        "iterations": res.iterations,
-        "evaluations": res.evaluations,
-        "seconds": res.seconds,
-        "rank": res.rank,
-        "n_unknowns": res.n_unknowns,
-        "n_touches": len(problem.data),
-        "free": [n for n, f in zip(problem.model.names, problem.free, strict=True) if f],
-        "loss": getattr(args, "loss", "linear"),
-        "history": [{k: v for k, v in h.items()} for h in res.history],
-    }
-    fit.update(extra_fit or {})
+    from armcal.calib.analysis.summary import calibration_from_result
+
     prov = {
         "armcal_version": __version__,
         "input": str(args.probes),
@@ -184,10 +170,10 @@ def result_to_calibration(res: CalibrationResult, problem: Problem, args, nomina
     if getattr(args, "artifacts", None):
         prov["artifacts"] = str(args.artifacts)
         prov["artifacts_sha256"] = file_sha256(args.artifacts)
-    fit.update({k: v for k, v in res.extra.items() if k == "term_priors"})
-    return Calibration(problem.model, res.params, res.centres, res.radii, res.points, fit, prov,
-                       res.covariance, loads=getattr(args, "loads", None),
-                       registrations=res.registrations)
+    ranges = arm_ranges(getattr(args, "arm_description", None))
+    return calibration_from_result(res, problem, ranges, prov,
+                                   loss=getattr(args, "loss", "linear"),
+                                   loads=getattr(args, "loads", None), extra_fit=extra_fit)
 
 
 def parse_options(items: list[str]) -> dict:
@@ -246,24 +232,72 @@ def cmd_calibrate(args) -> int:
             what += (f", {len(problem.point_labels)} fixed points, "
                      f"{len(problem.length_values)} lengths, {len(problem.external_labels)} "
                      "external instruments")
+        how = "converged" if res.converged else f"NOT converged: {res.fit_status}"
         print(f"armcal calibrate: {problem.model.name}/{res.method} on {len(data)} touches, "
               f"{what}: f = {res.rms_um:.4f} um "
-              f"({res.status}, {res.iterations} iterations, "
+              f"({how}, {res.iterations} iterations, "
               f"{time.perf_counter() - started:.2f} s); rank {res.rank}/{res.n_unknowns}"
               f" -> {args.out}", file=sys.stderr)
+    if not res.converged:
+        print(f"armcal calibrate: warning: the fit did not converge ({res.fit_status}: "
+              f"{res.message}); its parameters are those of an unfinished fit (raise "
+              "--max-iterations, or see docs/calibration.md, 'Why a fit stopped')",
+              file=sys.stderr)
+    if verbose:
         if problem.model.base.name == "dh" and res.status == "max_iterations" and \
                 problem.model.arm is None:
             print("armcal calibrate: note: DH is singular where consecutive axes are parallel "
                   "(joints 1-2 of this arm; the column and joint 1 are coaxial): a small tilt "
                   "needs a huge d, so the fit crawls. `--model mdh` (Hayati) or `rpy` do not "
                   "have this problem.", file=sys.stderr)
-        if res.rank < res.n_unknowns:
-            print(f"armcal calibrate: note: {res.n_unknowns - res.rank} direction(s) of the "
-                  "unknowns are not identifiable from these touches: the data do not "
-                  "determine the parameters along them (LM leaves them at the start values). "
-                  "`armcal identify` lists them.",
-                  file=sys.stderr)
+        for line in calibration_lines(cal):
+            print(f"armcal calibrate: {line}", file=sys.stderr)
     return 0
+
+
+def calibration_lines(cal: Calibration) -> list[str]:
+    """What a calibration determines, in lines: the point uncertainty over the workspace,
+    the frame of its tips, the identifiable combinations (never per-parameter sigmas)."""
+    out = []
+    pu = cal.extra.get("point_uncertainty_um")
+    frame = cal.extra.get("frame", {})
+    if pu:
+        rn = pu["reading_noise"]
+        noise = ", ".join(f"{rn[k]:.3g} {u}" for k, u in (("revolute_arcsec", "arcsec"),
+                                                         ("prismatic_um", "um")) if k in rn)
+        out.append(f"point uncertainty over the workspace: rms {pu['rms']:.3g} um, p95 "
+                   f"{pu['p95']:.3g} um (calibration {pu['parameters_rms']:.3g} um rms, "
+                   f"reading noise {noise}, {rn['source']})")
+    if frame:
+        out.append(f"tips are in the calibration frame, defined up to "
+                   f"{frame['defined_up_to']}; uncertainties are "
+                   f"{frame['uncertainty'].split(':')[0]} (docs/calibration.md, 'The "
+                   "calibration frame')")
+    ident = cal.extra.get("identifiability", {})
+    if ident.get("combinations") is not None and ident["rank"] < ident["n_unknowns"]:
+        n_free = len(cal.fit.get("free", [])) or cal.model.n_params
+        out.append(f"the data determine {len(ident['combinations'])} combinations of the "
+                   f"{n_free} free parameters (a parameter's own sigma means nothing where "
+                   f"it is not identifiable); {ident['n_unknowns'] - ident['rank']} "
+                   "direction(s) held at nominal: `armcal identify` lists them")
+    return out
+
+
+def identify_combinations(problem: Problem, joint_sigma, touch_sigma):
+    """The identifiable combinations at the start values, with their sigmas from the given
+    noise (zeros without one); None for a problem too large for the dense analysis."""
+    from armcal.calib.analysis.combinations import identifiable_combinations
+    from armcal.calib.analysis.floor import param_covariance
+    from armcal.calib.problem.linearise import ANALYSE_BLOCK_MIN_UNKNOWNS
+
+    if problem.n_unknowns >= ANALYSE_BLOCK_MIN_UNKNOWNS:
+        return None
+    u = problem.initial()
+    cov = np.zeros((problem.model.n_params,) * 2)
+    if joint_sigma is not None or touch_sigma is not None:
+        idx = np.flatnonzero(problem.free)
+        cov[np.ix_(idx, idx)] = param_covariance(problem, u, joint_sigma, touch_sigma)
+    return identifiable_combinations(problem, u, cov)
 
 
 def _floor_inputs(args, problem: Problem):
@@ -299,9 +333,12 @@ def cmd_identify(args) -> int:
         raise ArmcalError(f"--noise-um and {source}: give one noise model for the floor")
     rep = analyse(problem, touch_sigma=sigma, joint_sigma=joint_sigma, eval_joints=q,
                   floor_at=at)
+    combos = identify_combinations(problem, joint_sigma, sigma)
     if args.json:
         d = rep.to_json()
         d.setdefault("floor_at", at)  # reported even when no noise gives a floor
+        if combos is not None:
+            d["combinations"] = [c.to_json() for c in combos]
         sys.stdout.write(json.dumps(d, indent=1) + "\n")
         return 0
     print(f"model {problem.model.name}: {problem.n_residuals} residuals, "
@@ -314,6 +351,13 @@ def cmd_identify(args) -> int:
           + ", ".join(rep.unidentifiable))
     for d in rep.null_directions:
         print("  null direction: " + d)
+    if combos is not None:
+        known = sigma is not None or joint_sigma is not None
+        print(f"identifiable combinations ({len(combos)}; what the data determine, where a "
+              "parameter alone is not identifiable" + ("" if known else "; sigma needs a "
+                                                       "noise: --reading-noise-arcsec") + "):")
+        for c in combos:
+            print(f"  {c.expression()}" + (f": sigma {c.sigma:.3g} {c.unit}" if known else ""))
     if rep.floor is not None:
         f = rep.floor
         reading = ("reading term not computed (needs the reading noise: "
