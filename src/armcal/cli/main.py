@@ -23,6 +23,7 @@ from armcal.cli.checks import SEED, WORKERS, OneLineParser, integer, number, pri
 from .examples_commands import add_parser as add_examples_parser
 from .plan_commands import add_iso_plan_parser
 from .plan_commands import add_parser as add_plan_parser
+from .realdata_commands import add_parser as add_real_data_parser
 
 
 def _add_problem_args(p: argparse.ArgumentParser) -> None:
@@ -61,6 +62,10 @@ def _calibrate_parser(sub) -> None:
                         "--option crossover=uniform); values are JSON or plain strings")
     p.add_argument("--seed", type=SEED, default=0,
                    help="random seed of stochastic methods (GA, CMA-ES, DE; default 0)")
+    p.add_argument("--weights", default="unit", choices=["unit", "per-artifact"],
+                   help="per-artifact: one noise level per artifact label estimated with the "
+                        "fit (variance components), lengths as near-constraints "
+                        "(docs/real-data.md)")
     p.add_argument("--out", required=True, help="calibration JSON to write")
     p.add_argument("--quiet", action="store_true", help="print no progress lines")
     p.add_argument("--progress-every", type=integer(1), default=10,
@@ -210,6 +215,7 @@ def parser() -> argparse.ArgumentParser:
     _certificate_parser(sub)
     add_iso_plan_parser(sub)
     add_examples_parser(sub)
+    add_real_data_parser(sub)
     return ap
 
 
@@ -238,6 +244,7 @@ COMMANDS = {
     "certificate": ("certificate_commands", "cmd_certificate"),
     "iso-plan": ("plan_commands", "cmd_iso_plan"),
     "examples": ("examples_commands", "cmd_examples"),
+    "real-data": ("realdata_commands", "cmd_real_data"),
 }
 
 
