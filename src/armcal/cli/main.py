@@ -23,6 +23,7 @@ from armcal.cli.checks import SEED, WORKERS, OneLineParser, integer, number, pri
 from .examples_commands import add_parser as add_examples_parser
 from .plan_commands import add_iso_plan_parser
 from .plan_commands import add_parser as add_plan_parser
+from .realdata_commands import add_parser as add_real_data_parser
 
 
 def _add_problem_args(p: argparse.ArgumentParser) -> None:
@@ -77,6 +78,10 @@ def _calibrate_parser(sub) -> None:
                         "--scale-noise-um) for the diagnostics' chi-square test; default "
                         "--encoder-noise-arcsec, or an MCAP dataset's own encoders")
     _add_diagnostics_arg(p)
+    p.add_argument("--weights", default="unit", choices=["unit", "per-artifact"],
+                   help="per-artifact: one noise level per artifact label estimated with the "
+                        "fit (variance components), lengths as near-constraints "
+                        "(docs/real-data.md)")
     p.add_argument("--out", required=True, help="calibration JSON to write")
     p.add_argument("--quiet", action="store_true", help="print no progress lines")
     p.add_argument("--progress-every", type=integer(1), default=10,
@@ -227,6 +232,7 @@ def parser() -> argparse.ArgumentParser:
     _certificate_parser(sub)
     add_iso_plan_parser(sub)
     add_examples_parser(sub)
+    add_real_data_parser(sub)
     return ap
 
 
@@ -255,6 +261,7 @@ COMMANDS = {
     "certificate": ("certificate_commands", "cmd_certificate"),
     "iso-plan": ("plan_commands", "cmd_iso_plan"),
     "examples": ("examples_commands", "cmd_examples"),
+    "real-data": ("realdata_commands", "cmd_real_data"),
 }
 
 
