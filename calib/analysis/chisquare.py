@@ -22,8 +22,6 @@ finding on it.
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import brentq
-from scipy.stats import gamma, norm
 
 
 def _moments(w, d):
@@ -65,12 +63,16 @@ def _sf(w, d, x: float) -> float:
     while K1(lo) > x:
         lo *= 2.0
     hi = top * (1.0 - 1e-15)
+    from scipy.optimize import brentq  # lazy: scipy.optimize costs ~0.5 s to import
+    from scipy.special import ndtr
+
     s = brentq(lambda t: K1(t) - x, lo, hi, xtol=1e-14, rtol=1e-12, maxiter=500)
     r = np.sign(s) * np.sqrt(max(2.0 * (s * x - K(s)), 0.0))
     v = s * np.sqrt(K2(s))
     if abs(r) < 1e-8 or abs(v) < 1e-8:
-        return float(norm.sf(r))
-    return float(min(max(norm.sf(r) + norm.pdf(r) * (1.0 / v - 1.0 / r), 0.0), 1.0))
+        return float(ndtr(-r))  # the normal upper tail (scipy.stats.norm.sf's own formula)
+    pdf = np.exp(-r**2 / 2.0) / np.sqrt(2 * np.pi)
+    return float(min(max(ndtr(-r) + pdf * (1.0 / v - 1.0 / r), 0.0), 1.0))
 
 
 def weighted_chi2_sf(weights, x: float, noncentrality=None) -> float:
@@ -86,7 +88,11 @@ def weighted_chi2_quantile(weights, q: float, noncentrality=None) -> float:
     if not w.size:
         return 0.0
     mean, var = np.sum(w * (1.0 + d)), 2.0 * np.sum(w**2 * (1.0 + 2.0 * d))
-    guess = gamma.ppf(q, mean**2 / var, scale=var / mean)  # Welch-Satterthwaite
+    from scipy.optimize import brentq
+    from scipy.special import gammaincinv
+
+    # Welch-Satterthwaite: the gamma distribution's q-quantile (scipy.stats.gamma.ppf's formula)
+    guess = gammaincinv(mean**2 / var, q) * (var / mean)
 
     def excess(x):
         return (1.0 - _sf(w, d, x)) - q
