@@ -300,4 +300,25 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/test_calibrators.py::test_every_calibrator_says_why_it_stopped",),
         "a fit stopped at its iteration cap reported as converged (converged, the reports' "
         "and the CLI's flags)"),
+    Mutation(
+        "consistency-one-socket-mean", "evaluation/scoring/sockets.py",
+        "    d = np.concatenate([p0 - p0.mean(axis=0), p1 - p1.mean(axis=0)])",
+        "    d = np.concatenate([p0 - p0.mean(axis=0), p1 - p0.mean(axis=0)])",
+        ("tests/test_real_data.py::test_metrics_against_a_hand_computation",),
+        "the real-data consistency measured from the wrong socket's mean (every held-out "
+        "consistency of armcal real-data, about the 50 mm socket distance)"),
+    Mutation(
+        "distance-error-in-mm", "evaluation/scoring/sockets.py",
+        "    return float((np.linalg.norm(p0.mean(axis=0) - p1.mean(axis=0)) - distance) * 1e6)",
+        "    return float((np.linalg.norm(p0.mean(axis=0) - p1.mean(axis=0)) - distance) * 1e3)",
+        ("tests/test_real_data.py::test_metrics_against_a_hand_computation",),
+        "the real-data distance error in mm where um is printed (every held-out distance "
+        "error 1000x too small: any spec would beat the peer)"),
+    Mutation(
+        "guard-band-outside-the-mpe", "evaluation/certificate/decision.py",
+        "    limit = mpe - u\n",
+        "    limit = mpe + u\n",
+        ("tests/test_certificate.py::test_decision_rule_guard_band",),
+        "the certificate accepts up to MPE + U (no guard band: conformance claimed where "
+        "ISO 14253-1 cannot prove it)"),
 )
