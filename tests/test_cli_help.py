@@ -109,3 +109,5 @@ def test_report_prints_its_steps_on_a_terminal_and_one_line_at_the_end(tmp_path,
     steps = [x for x in err if x.startswith("armcal report: [")]
     assert len(steps) >= 4 and "reading the results" in steps[0]
     assert err[-1].startswith(f"armcal report: {d / 'report.md'} and {d / 'report.html'}")
+    n_png = len(list(d.glob("*.png")))  # the pictures it wrote, counted after they landed
+    assert n_png > 0 and f"({n_png} pictures)" in err[-1]

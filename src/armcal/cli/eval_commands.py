@@ -112,8 +112,11 @@ def cmd_report(args) -> int:
             print(f"armcal report: [{time.perf_counter() - t0:5.1f} s] {message}",
                   file=sys.stderr, flush=True)
 
-    path = write_report(args.dir, progress)
-    n_png = len(list(Path(path).parent.glob("*.png")))
+    from armcal.calib.io.atomic import recorded_outputs
+
+    with recorded_outputs() as written:  # staged: renamed when the command ends
+        path = write_report(args.dir, progress)
+    n_png = sum(Path(p).suffix == ".png" for p in written)
     print(f"armcal report: {path} and {path.with_suffix('.html')} ({n_png} pictures) in "
           f"{time.perf_counter() - t0:.1f} s", file=sys.stderr)
     return 0
