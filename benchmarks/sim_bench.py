@@ -66,13 +66,15 @@ def run(min_seconds: float = 1.0) -> dict:
     world = build_world(load_scenario("compliant"))
     prober = probing.Prober(world)
     tasks = probing.touch_tasks(world)
-    arm7, tasks7 = chain_prober("aacmm7-realistic")  # 7 axes, compliant, gravity, force
+    arm7, tasks7 = chain_prober("aacmm7-realistic")  # 7 axes, every out-of-span effect on
+    arm7i, tasks7i = chain_prober("aacmm7")  # 7 axes, in-span errors
     compiled = probing.candidates
-    best, base, best7 = 0.0, 0.0, 0.0
+    best, base, best7, best7i = 0.0, 0.0, 0.0, 0.0
     try:
         for _ in range(2):  # alternate, best of two each (shared machine)
             best = max(best, _touches_per_s(prober, tasks, min_seconds))
             best7 = max(best7, _touches_per_s(arm7, tasks7, min_seconds))
+            best7i = max(best7i, _touches_per_s(arm7i, tasks7i, min_seconds))
             probing.candidates = numpy_candidates
             base = max(base, _touches_per_s(prober, tasks, min_seconds))
             probing.candidates = compiled
@@ -80,7 +82,8 @@ def run(min_seconds: float = 1.0) -> dict:
         probing.candidates = compiled
     return {"touches_per_s": best, "touches_per_s_numpy_planner": base,
             "touches_speedup_vs_numpy_planner": best / base, "touches_threads": 1,
-            "touches_per_s_aacmm7": best7, "touches_aacmm7_vs_paper_arm": best7 / best}
+            "touches_per_s_aacmm7": best7, "touches_aacmm7_vs_paper_arm": best7 / best,
+            "touches_per_s_aacmm7_inspan": best7i}
 
 
 if __name__ == "__main__":

@@ -62,8 +62,8 @@ class ChainEncoders:
         e = np.zeros(q.shape)
         if len(idx):
             vals = amps * np.sin(ks * q[..., idx] + phs)
-            for t, j in enumerate(idx):
-                e[..., j] += vals[..., t]
+            # summed term by term in order, as a loop over idx would (bit for bit), in C
+            np.add.at(np.moveaxis(e, -1, 0), idx, np.moveaxis(vals, -1, 0))
         return e
 
     def read(self, joints, rng: np.random.Generator | None):
