@@ -63,7 +63,7 @@ def _file_name(p) -> str:
     return p.name + UNITS[p.kind][0]
 
 
-def _projected(problem, u: np.ndarray):
+def projected_free_jacobian(problem, u: np.ndarray):
     """(column-scaled free-parameter Jacobian with the artifact columns projected out, the
     largest singular value of the whole column-scaled Jacobian)."""
     _, J = problem.jacobian(u)
@@ -80,7 +80,7 @@ def combination_rows(problem, u: np.ndarray, rcond: float = RCOND):
     """(T (k, n_free) [SI], base indices (k,) into the free parameters): beta = T p_free."""
     import scipy.linalg
 
-    Jp, smax = _projected(problem, u)
+    Jp, smax = projected_free_jacobian(problem, u)
     _, R, piv = scipy.linalg.qr(Jp, mode="economic", pivoting=True)
     k = int(np.sum(np.abs(np.diag(R)) > rcond * smax))
     b, n = piv[:k], piv[k:]

@@ -130,17 +130,12 @@ def base_parameter_mask(problem: Problem, u: np.ndarray | None = None,
     parameters without changing what the fit can express (to first order at ``u``)."""
     import scipy.linalg
 
+    from .combinations import projected_free_jacobian
+
     u = problem.initial() if u is None else np.asarray(u, dtype=float)
-    _, J = problem.jacobian(u)
-    Js = J * problem.column_scales
-    nf = problem.n_free
-    Jp, Jc = Js[:, :nf], Js[:, nf:]
-    if Jc.shape[1]:
-        Q, _ = np.linalg.qr(Jc)
-        Jp = Jp - Q @ (Q.T @ Jp)
+    Jp, smax = projected_free_jacobian(problem, u)
     _, R, piv = scipy.linalg.qr(Jp, mode="economic", pivoting=True)
     d = np.abs(np.diag(R))
-    smax = np.linalg.svd(Js, compute_uv=False)[0]
     keep = piv[: int(np.sum(d > rcond * smax))]
     mask = np.zeros(problem.model.n_params, dtype=bool)
     mask[np.flatnonzero(problem.free)[keep]] = True
