@@ -180,6 +180,24 @@ def spectrum_harmonics(cfg, rms: float, rng: np.random.Generator):
         float(p) for p in phase)
 
 
+def harmonic_terms(cfg, rng: np.random.Generator) -> tuple[list, list, list]:
+    """(orders, amplitudes [rad], phases [rad]) of one angle encoder's systematic error from
+    an :class:`armcal.scenarios.schema.EncoderConfig`: the eccentricity (order 1, its phase
+    drawn), then each graduation harmonic (amplitude and phase drawn), in that order from
+    ``rng``."""
+    ks, amps, phs = [], [], []
+    if cfg.eccentricity_arcsec > 0:
+        ks.append(1)
+        amps.append(cfg.eccentricity_arcsec * ARCSEC)
+        phs.append(float(rng.uniform(0, 2 * np.pi)))
+    if cfg.graduation_arcsec > 0:
+        for k in cfg.graduation_harmonics:
+            ks.append(int(k))
+            amps.append(float(cfg.graduation_arcsec * ARCSEC * rng.standard_normal()))
+            phs.append(float(rng.uniform(0, 2 * np.pi)))
+    return ks, amps, phs
+
+
 def draw_encoders(cfg, rng: np.random.Generator, spectrum=None,
                   spectrum_rng: np.random.Generator | None = None) -> EncoderSet:
     """Encoders from a :class:`armcal.scenarios.schema.EncoderConfig` (harmonics from ``rng``)
@@ -188,16 +206,7 @@ def draw_encoders(cfg, rng: np.random.Generator, spectrum=None,
     drawn from ``spectrum_rng``."""
     angles = []
     for j in range(3):
-        ks, amps, phs = [], [], []
-        if cfg.eccentricity_arcsec > 0:
-            ks.append(1)
-            amps.append(cfg.eccentricity_arcsec * ARCSEC)
-            phs.append(float(rng.uniform(0, 2 * np.pi)))
-        if cfg.graduation_arcsec > 0:
-            for k in cfg.graduation_harmonics:
-                ks.append(int(k))
-                amps.append(float(cfg.graduation_arcsec * ARCSEC * rng.standard_normal()))
-                phs.append(float(rng.uniform(0, 2 * np.pi)))
+        ks, amps, phs = harmonic_terms(cfg, rng)
         if spectrum is not None:
             sk, sa, sp = spectrum_harmonics(spectrum[0], spectrum[1][j] * ARCSEC, spectrum_rng)
             ks, amps, phs = ks + list(sk), amps + list(sa), phs + list(sp)

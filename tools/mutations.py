@@ -90,8 +90,8 @@ MUTATIONS: tuple[Mutation, ...] = (
     # ----------------------------------------------------------------- the simulated truth
     Mutation(
         "harmonic-not-simulated", "models/encoder.py",
-        "            for k in cfg.graduation_harmonics:",
-        "            for k in cfg.graduation_harmonics[:-1]:",
+        "        for k in cfg.graduation_harmonics:",
+        "        for k in cfg.graduation_harmonics[:-1]:",
         ("tests/test_models_arm.py::test_every_harmonic_the_scenario_lists_is_simulated",),
         "the last graduation harmonic a scenario lists is silently not simulated"),
     Mutation(

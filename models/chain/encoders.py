@@ -16,7 +16,7 @@ import numpy as np
 
 from armcal.calib.units import ARCSEC
 
-from ..encoder import AngleEncoder, LinearScale, spectrum_harmonics
+from ..encoder import AngleEncoder, LinearScale, harmonic_terms, spectrum_harmonics
 
 
 @dataclass(frozen=True, eq=False)
@@ -115,16 +115,7 @@ class ChainEncoders:
 def angle_encoder(cfg, rng: np.random.Generator) -> AngleEncoder:
     """One angle encoder of an :class:`armcal.scenarios.schema.EncoderConfig` (eccentricity
     phase, then each graduation harmonic's amplitude and phase, from ``rng``)."""
-    ks, amps, phs = [], [], []
-    if cfg.eccentricity_arcsec > 0:
-        ks.append(1)
-        amps.append(cfg.eccentricity_arcsec * ARCSEC)
-        phs.append(float(rng.uniform(0, 2 * np.pi)))
-    if cfg.graduation_arcsec > 0:
-        for k in cfg.graduation_harmonics:
-            ks.append(int(k))
-            amps.append(float(cfg.graduation_arcsec * ARCSEC * rng.standard_normal()))
-            phs.append(float(rng.uniform(0, 2 * np.pi)))
+    ks, amps, phs = harmonic_terms(cfg, rng)
     return AngleEncoder(cfg.counts_per_rev, cfg.read_noise_arcsec * ARCSEC, tuple(ks),
                         tuple(amps), tuple(phs))
 
