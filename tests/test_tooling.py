@@ -101,10 +101,27 @@ def test_light_entry_points_load_no_heavy_module(code):
     assert heavy == [], heavy
 
 
-def test_the_calibrators_do_load_the_heavy_modules():
-    """The check above can fail: importing the calibrators brings numba and scipy."""
-    loaded = _loaded_after("import armcal.calib.solvers.calibrators")
-    assert {"numba", "scipy", "armcal.calib.solvers.lm"} <= loaded
+def test_the_population_methods_do_load_the_heavy_modules():
+    """The check above can fail: looking up a population method brings numba (its kernels)."""
+    loaded = _loaded_after("from armcal.calib.solvers.calibrators import METHODS\n"
+                           "METHODS['ga+lm']")
+    assert {"numba", "armcal.calib.solvers.gakernel", "armcal.calib.solvers.lm"} <= loaded
+
+
+def test_an_lm_calibration_never_loads_numba(tmp_path):
+    """``armcal calibrate`` of the README example with LM (the default ARMCAL_FK=auto) runs
+    on the numpy twins of the FK kernels: numba, its cached kernels and the population
+    methods stay unloaded (calib.kinematics.fk), which is most of the command's start-up."""
+    out = tmp_path / "cal.json"
+    loaded = _loaded_after(
+        "import os\nos.environ.pop('ARMCAL_FK', None)\nfrom armcal.cli import main\n"
+        f"main(['calibrate', 'scenarios/data/example_probes.csv', '--model', 'rpy', "
+        f"'--sphere-radius-mm', '12.5', '--out', {str(out)!r}, '--quiet'])")
+    assert out.is_file()
+    assert {"armcal.calib.solvers.lm", "armcal.calib.kinematics.fk_numpy"} <= loaded
+    heavy = sorted(m for m in loaded if m.startswith(("numba", "armcal.calib.kinematics.fastfk",
+                                                      "armcal.calib.solvers.popkernel")))
+    assert heavy == [], heavy
 
 
 def _mutations():

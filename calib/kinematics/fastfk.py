@@ -33,31 +33,14 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .chain import ROT, TRANS, Chain
+from .chain import Chain
+from .fk_numpy import is_fast
 from .trig import sincos
 
 #: rows of the segment array: 4 joint segments x 12, last translation (3), d0 multiplier (1)
 N_SEG = 52
 _T_LAST = 48
 _M0 = 51
-
-
-_FAST: dict[int, tuple[Chain, bool]] = {}
-
-
-def is_fast(chain: Chain) -> bool:
-    """True if ``chain`` is 1P3R with unscaled revolute joints (the fast kernels apply)."""
-    hit = _FAST.get(id(chain))
-    if hit is not None and hit[0] is chain:
-        return hit[1]
-    ok = chain.n_joints == 4
-    if ok:
-        pk = chain.packed
-        kinds = [int(pk["kind"][pk["joint"] == j][0]) for j in range(4)]
-        scaled = [int(pk["scale"][pk["joint"] == j][0]) >= 0 for j in range(1, 4)]
-        ok = kinds == [TRANS, ROT, ROT, ROT] and not any(scaled)
-    _FAST[id(chain)] = (chain, ok)  # keeps the chain alive: its id is not reused
-    return ok
 
 
 # ------------------------------------------------------------------------------- collapse

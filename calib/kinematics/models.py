@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import fastfk
+from . import fk
 from .chain import Chain, Op, rot, trans
 from .parameters import Parameter
 
@@ -122,12 +122,13 @@ class KinematicModel(ParameterTable):
         return self
 
     def tips(self, params, joints) -> np.ndarray:
-        """Probe centres, shape (..., N, 3) [m], compiled kernel.
+        """Probe centres, shape (..., N, 3) [m] (:func:`calib.kinematics.fk.tips`: the compiled
+        kernel or its numpy twin, the same bit for bit).
 
         params: (..., P) SI; joints: (N, 4) = (d0 [m], theta1..3 [rad]).
         """
         params, joints = self._check(params, joints)
-        return fastfk.tips(self.chain, params, joints)
+        return fk.tips(self.chain, params, joints)
 
     def tips_reference(self, params, joints) -> np.ndarray:
         """Same as :meth:`tips`, numpy reference implementation."""

@@ -33,41 +33,23 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-#: largest |x| for which :func:`sincos` is accurate (|k| < 2^16, far inside the exact range)
-MAX_ARGUMENT = 1.0e5
-
-_TWO_OVER_PI = 6.36619772367581382433e-01
-_PIO2_HI = 1.57079632673412561417e00  # first 33 bits of pi/2
-_PIO2_LO = 6.07710050650619224932e-11  # pi/2 - _PIO2_HI
-
-_S1 = -1.66666666666666324348e-01
-_S2 = 8.33333333332248946124e-03
-_S3 = -1.98412698298579493134e-04
-_S4 = 2.75573137070700676789e-06
-_S5 = -2.50507602534068634195e-08
-_S6 = 1.58969099521155010221e-10
-
-_C1 = 4.16666666666666019037e-02
-_C2 = -1.38888888888741095749e-03
-_C3 = 2.48015872894767294178e-05
-_C4 = -2.75573143513906633035e-07
-_C5 = 2.08757232129817482790e-09
-_C6 = -1.13596475577881948265e-11
+from . import trig_constants as tc
+from .trig_constants import MAX_ARGUMENT  # noqa: F401 (part of this API)
 
 
 @nb.njit(cache=True, inline="always")
 def sincos(x):
     """(sin x, cos x) for |x| <= MAX_ARGUMENT, each within 1 ulp."""
-    k = np.rint(x * _TWO_OVER_PI)
-    r = (x - k * _PIO2_HI) - k * _PIO2_LO
+    k = np.rint(x * tc.TWO_OVER_PI)
+    r = (x - k * tc.PIO2_HI) - k * tc.PIO2_LO
     z = r * r
     # fdlibm __kernel_sin(r, 0)
     v = z * r
-    ps = _S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))
-    sr = r + v * (_S1 + z * ps)
+    ps = tc.S2 + z * (tc.S3 + z * (tc.S4 + z * (tc.S5 + z * tc.S6)))
+    sr = r + v * (tc.S1 + z * ps)
     # fdlibm __kernel_cos(r, 0) (musl form, compensated 1 - z/2)
     w2 = z * z
-    pc = z * (_C1 + z * (_C2 + z * _C3)) + w2 * w2 * (_C4 + z * (_C5 + z * _C6))
+    pc = z * (tc.C1 + z * (tc.C2 + z * tc.C3)) + w2 * w2 * (tc.C4 + z * (tc.C5 + z * tc.C6))
     hz = 0.5 * z
     w = 1.0 - hz
     cr = w + (((1.0 - w) - hz) + z * pc)

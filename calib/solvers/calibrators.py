@@ -3,38 +3,66 @@
 A backend is a function ``(problem, u0, *, seed, callback, **options) -> CalibrationResult``
 listed in the static table :data:`METHODS`. All backends honour the problem's free-parameter
 mask, record a history per iteration/generation and finish through
-:func:`calib.solvers.result.finish`. (``cmaes``/``cma`` are imported only when CMA-ES runs.)
+:func:`calib.solvers.result.finish`. A backend's module is imported when the method is first
+looked up: LM alone never loads the population kernels (numba) or CMA-ES.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import importlib
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import replace
-from types import MappingProxyType
 
 import numpy as np
 
 from ..errors import ArmcalError, RankDeficientError
 from ..problem.linearise import rank_at
 from ..problem.residuals import Problem
-from .cmaes import cma_es
-from .de import differential_evolution
-from .ga import general_ga, normalized_ga
-from .hybrid import hybrid
-from .lm import levenberg_marquardt
 from .options import options_for
 from .result import CalibrationResult
 
-#: the population (global) methods; each also exists as ``NAME+lm`` (then LM from its best)
-GLOBAL_METHODS: dict[str, Callable[..., CalibrationResult]] = {
-    "ga": general_ga, "nga": normalized_ga, "cmaes": cma_es, "de": differential_evolution}
+#: the population (global) methods -> (module, function); each also exists as ``NAME+lm``
+GLOBAL_METHODS: dict[str, tuple[str, str]] = {
+    "ga": ("ga", "general_ga"), "nga": ("ga", "normalized_ga"), "cmaes": ("cmaes", "cma_es"),
+    "de": ("de", "differential_evolution")}
+_LOCAL_METHODS = {"lm": ("lm", "levenberg_marquardt")}
+
+
+class _Methods(Mapping):
+    """Every method by name (read-only); a backend's module is imported on first lookup."""
+
+    _names = (*_LOCAL_METHODS, *GLOBAL_METHODS, *(f"{n}+lm" for n in GLOBAL_METHODS))
+
+    def __init__(self) -> None:
+        self._loaded: dict[str, Callable[..., CalibrationResult]] = {}
+
+    def __getitem__(self, name: str) -> Callable[..., CalibrationResult]:
+        if name not in self._names:
+            raise KeyError(name)
+        if name not in self._loaded:
+            self._loaded[name] = self._load(name)
+        return self._loaded[name]
+
+    @staticmethod
+    def _load(name: str) -> Callable[..., CalibrationResult]:
+        base = name.removesuffix("+lm")
+        module, function = {**_LOCAL_METHODS, **GLOBAL_METHODS}[base]
+        fn = getattr(importlib.import_module(f"{__package__}.{module}"), function)
+        if base == name:
+            return fn
+        from .hybrid import hybrid
+
+        return hybrid(base, fn)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
 
 #: every method by name (read-only)
-METHODS = MappingProxyType({
-    "lm": levenberg_marquardt,
-    **GLOBAL_METHODS,
-    **{f"{name}+lm": hybrid(name, fn) for name, fn in GLOBAL_METHODS.items()},
-})
+METHODS = _Methods()
 
 
 def calibrate(problem: Problem, method: str = "lm", u0=None, *, seed: int | None = None,

@@ -1,7 +1,7 @@
 """A calibrated general arm as URDF (each joint's ``<origin>`` updated) and as MJCF.
 
 Any geometric model of a general arm (:mod:`armcal.calib.kinematics.general`) collapses
-(:func:`armcal.calib.kinematics.fastfk.collapse`) into constant segments between its joints,
+(:func:`armcal.calib.kinematics.fk.collapse`) into constant segments between its joints,
 ``K_0 M_0(q_0) K_1 ... M_{n-1}(q_{n-1}) K_n``, each motion about (along) one local axis.
 Re-expressed so that every joint moves about the arm's own axis (``origin_j = A_{j-1} K_j
 A_j^T`` with ``A_j e_axis = axis_j``), the segments are URDF joint origins; for the ``rpy``
@@ -27,7 +27,7 @@ import numpy as np
 from armcal.calib.errors import ArmcalError
 from armcal.calib.io.atomic import atomic_write_text
 from armcal.calib.kinematics.arm import ArmDescription, rpy_from_matrix, transform
-from armcal.calib.kinematics.fastfk import collapse
+from armcal.calib.kinematics.fk import collapse
 from armcal.calib.kinematics.general import motion_frames
 from armcal.models.export.stage import add_stage
 from armcal.models.export.urdf import joint_limits

@@ -1,7 +1,7 @@
 """The exported arm as data: a calibration's kinematic chain, visuals and carried terms.
 
 Any geometric model (rpy, rpy+, dh, mdh, poe) is collapsed
-(:func:`calib.kinematics.fastfk.collapse`)
+(:func:`calib.kinematics.fk.collapse`)
 into constant rigid transforms between its joints::
 
     P = K_0 M_0(g_0 q_0) K_1 M_1(g_1 q_1) K_2 M_2(g_2 q_2) K_3 M_3(g_3 q_3) K_4 [0 0 0 1]^T
@@ -35,7 +35,7 @@ from armcal.calib import get_model
 from armcal.calib.errors import ArmcalError
 from armcal.calib.io.atomic import file_sha256
 from armcal.calib.io.calibration import Calibration
-from armcal.calib.kinematics.fastfk import collapse
+from armcal.calib.kinematics.fk import collapse
 from armcal.calib.kinematics.models import KinematicModel
 from armcal.calib.kinematics.parameters import from_file
 from armcal.models.arm import ArmData, load_arm
