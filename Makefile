@@ -13,6 +13,11 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test,dev]'
+	@# an editable install leaves armcal's sources uncompiled: byte-compile them once, as pip
+	@# does for an installed package (every command then starts ~0.2 s sooner where
+	@# PYTHONDONTWRITEBYTECODE is set; a changed file is recompiled, never run stale)
+	$(BIN)/python -m compileall -q $(CURDIR)/calib $(CURDIR)/models $(CURDIR)/sim \
+	    $(CURDIR)/scenarios $(CURDIR)/src $(CURDIR)/benchmarks
 	touch $(STAMP)
 
 run: $(STAMP)

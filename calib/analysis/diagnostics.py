@@ -142,13 +142,46 @@ def f_test_projected(space: ResidualSpace, Xw: np.ndarray, Xt: np.ndarray):
     q = int(good.sum())
     if q >= space.dof:
         return None
-    z = U[:, good].T @ space.e
+    F, q, p, c = _f_statistic(space, U[:, good].T @ space.e, S[good], Vt[good])
+    coef = np.zeros(Xw.shape[1])
+    coef[keep] = c
+    return F, q, p, coef
+
+
+def _f_statistic(space: ResidualSpace, z: np.ndarray, S: np.ndarray, Vt: np.ndarray):
+    """(F, q, p, coefficients) from the projections z (q,) of e on the candidate's left
+    singular vectors, its singular values S (q,) and right vectors Vt (q, k)."""
+    q = z.shape[0]
     ss = float(z @ z)
     rest = max(space.rss - ss, 1e-300)
     F = (ss / q) / (rest / (space.dof - q))
-    coef = np.zeros(Xw.shape[1])
-    coef[keep] = Vt[good].T @ (z / S[good])
-    return F, q, float(special.fdtrc(q, space.dof - q, F)), coef
+    return F, q, float(special.fdtrc(q, space.dof - q, F)), Vt.T @ (z / S)
+
+
+def f_tests_projected(space: ResidualSpace, Xws: list, Xts: list, nws: list | None = None
+                      ) -> list:
+    """:func:`f_test_projected` of many candidates against one space: the candidates of one
+    shape whose columns all stay out of the span are decomposed in one batched SVD (a
+    forward selection tests hundreds of harmonics per round); the others one by one.
+    ``nws``: the column norms of each ``Xws`` (k,) if known."""
+    out: list = [None] * len(Xws)
+    if nws is None:
+        nws = [np.linalg.norm(Xw, axis=0) for Xw in Xws]
+    groups: dict[tuple, list[int]] = {}
+    for n, Xt in enumerate(Xts):
+        groups.setdefault(Xt.shape, []).append(n)
+    for idx in groups.values():
+        Xt = np.stack([Xts[n] for n in idx])  # (g, m', k)
+        nt = np.linalg.norm(Xt, axis=1)  # (g, k)
+        nw = np.stack([nws[n] for n in idx])
+        U, S, Vt = np.linalg.svd(Xt, full_matrices=False)
+        whole = (nt > IN_SPAN * np.maximum(nw, 1e-300)).all(axis=1) & (
+            S > 1e-8 * S[:, :1]).all(axis=1) & (S.shape[1] < space.dof)
+        every = np.ones(S.shape[1], dtype=bool)
+        for g, n in enumerate(idx):  # U[g][:, every]: the layout f_test_projected has, same bits
+            out[n] = (_f_statistic(space, U[g][:, every].T @ space.e, S[g], Vt[g][every])
+                      if whole[g] else f_test_projected(space, Xws[n], Xts[n]))
+    return out
 
 
 def joint_kinds(problem: Problem) -> list[str]:
@@ -226,12 +259,15 @@ def select(space: ResidualSpace, families: dict[str, list[Candidate]], level: fl
     Returns ({family: tests}, augmented space)."""
     cands = [c for cs in families.values() for c in cs]
     projected = [space.project_whitened(c.Xw) for c in cands]
+    norms = [np.linalg.norm(c.Xw, axis=0) for c in cands]
     last: dict[int, HypothesisTest] = {}
     left = set(range(len(cands)))
     while left:
         best: dict[str, tuple] = {}
-        for i in sorted(left):
-            res = f_test_projected(space, cands[i].Xw, projected[i])
+        results = f_tests_projected(space, [cands[i].Xw for i in sorted(left)],
+                                    [projected[i] for i in sorted(left)],
+                                    [norms[i] for i in sorted(left)])
+        for i, res in zip(sorted(left), results, strict=True):
             if res is None:
                 left.discard(i)
                 continue

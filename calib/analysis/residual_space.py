@@ -32,8 +32,6 @@ import copy
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse
-import scipy.sparse.csgraph
 
 from ..linalg.subspace import RCOND
 from ..problem.blocks import block_jacobian, global_columns
@@ -184,6 +182,8 @@ class ResidualSpace:
                        f.B[b] / w[f.rows[b]][:, None])
                       for f in bj.families for b in range(len(f.rows))]
             return G, blocks
+        import scipy.sparse.csgraph  # on use: the modules importing this one start faster
+
         _, J = p._raw(self.u, True)
         gcols = global_columns(p)
         local = np.setdiff1d(np.arange(p.n_unknowns), gcols)

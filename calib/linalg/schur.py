@@ -38,8 +38,6 @@ the global block of the pseudo-inverse of J^T J on the complement of N (formula 
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
-import scipy.sparse.linalg
 
 from .blocks import BlockJacobian
 from .subspace import RCOND
@@ -114,6 +112,8 @@ class ReducedSystem:
             a = C @ x[:ng] + s * x[ng:]
             return np.concatenate([C.T @ a + R.T @ (R @ x[:ng]), s * a])
 
+        import scipy.sparse.linalg  # on use (imports: see the module docstring)
+
         op = scipy.sparse.linalg.LinearOperator((nl + ng,) * 2, matvec=normal, dtype=float)
         lam = scipy.sparse.linalg.eigsh(op, k=1, which="LA", v0=np.ones(nl + ng), tol=1e-12,
                                         return_eigenvectors=False)
@@ -127,6 +127,8 @@ class ReducedSystem:
         self._Rr = np.vstack([self.R, self.C[~kl]])
         self._rr = np.concatenate([self.rho, self.c[~kl]])
         self._Ck, self._ck, self._sk = self.C[kl], self.c[kl], self.s[kl]
+        import scipy.linalg  # on use: only block problems need it
+
         M = np.eye(ng) + self._Ck.T @ (self._Ck / (self._sk**2 - tau**2)[:, None])
         L = np.linalg.cholesky(M)
         Z = scipy.linalg.solve_triangular(L, self._Rr.T, lower=True).T  # R L^-T
@@ -152,6 +154,8 @@ class ReducedSystem:
         X = np.vstack([self._Rr, d[:, None] * Ck, np.sqrt(lam) * np.eye(ng)])
         b = np.concatenate([self._rr, d * self._ck, np.zeros(ng)])
         Q, T = np.linalg.qr(X)
+        import scipy.linalg
+
         dg = -scipy.linalg.solve_triangular(T, Q.T @ b)
         y = -sk * (Ck @ dg + self._ck) / (sk**2 + lam)
         if self.n_dropped_reduced:

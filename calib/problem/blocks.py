@@ -17,8 +17,6 @@ import weakref
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse
-import scipy.sparse.csgraph
 
 from ..linalg.blocks import BlockFamily, BlockJacobian
 
@@ -67,6 +65,8 @@ def _families(keys, rows_of, cols_of, entries_of, point=False):
 
 def _sphere_pattern(problem) -> list:
     """Families of the sphere groups (connected by lengths)."""
+    import scipy.sparse.csgraph  # on use: `armcal --version` and small fits skip scipy
+
     S, ns, nf = len(problem.sphere_labels), len(problem.sphere_rows), problem.n_free
     if S == 0:
         return []

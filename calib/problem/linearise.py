@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from ..linalg.blocks import BlockJacobian
 from ..linalg.schur import ReducedSystem
@@ -140,6 +139,8 @@ def spectrum(problem, u: np.ndarray, rcond: float = RCOND) -> Spectrum:
     Js = J * s
     _, S, Vt, keep = scaled_svd(problem, J, rcond)
     rank = int(keep.sum())
+    import scipy.linalg  # on use: the light commands (--version, the schema) never load it
+
     _, _, piv = scipy.linalg.qr(Js, mode="economic", pivoting=True)
     V = Vt[keep].T / S[keep]
     cov_free = ((V @ V.T) * np.outer(s, s))[:nf, :nf]
@@ -155,6 +156,8 @@ def _block_spectrum(problem, u, rcond, s) -> Spectrum:
     sv = np.sort(np.concatenate([red.s, red.reduced_singular_values]))[::-1]
     keep = sv > red.tau
     n_red = int((red.reduced_singular_values > red.tau).sum())
+    import scipy.linalg
+
     _, _, piv = scipy.linalg.qr(red.R, mode="economic", pivoting=True)
     base = sorted(_base_local_columns(red, J).tolist() + g[piv[:n_red]].tolist())
     nf = problem.n_free
