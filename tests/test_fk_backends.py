@@ -108,12 +108,19 @@ def test_chain_arms_twin_bit_for_bit(monkeypatch):
         np.testing.assert_array_equal(a, b)
 
 
-def test_auto_backend_switches_to_numba_after_enough_work(monkeypatch):
+def test_auto_backend_rents_numpy_then_buys_numba(monkeypatch):
+    """Before numba is loaded: numpy for small calls, numba for a call above
+    COMPILED_ABOVE_WORK or once the process spent COMPILED_AFTER_SECONDS in numpy FK."""
     monkeypatch.setenv("ARMCAL_FK", "auto")
-    monkeypatch.setattr(fk, "_work_done", 0)
+    monkeypatch.setattr(fk, "_numpy_seconds", 0.0)
     monkeypatch.delitem(__import__("sys").modules, "armcal.calib.kinematics.fastfk")
     assert fk.backend(10) == "numpy"
-    assert fk.backend(fk.COMPILED_AFTER_TIPS) == "numba"
+    assert fk.backend(fk.COMPILED_ABOVE_WORK + 1) == "numba"
+    m = MODELS["rpy"]
+    fk.tips(m.chain, nominal_parameters("rpy"), np.zeros((5, 4)))
+    assert 0.0 < fk._numpy_seconds < fk.COMPILED_AFTER_SECONDS  # the numpy call was timed
+    monkeypatch.setattr(fk, "_numpy_seconds", fk.COMPILED_AFTER_SECONDS + 0.01)
+    assert fk.backend(10) == "numba"
     monkeypatch.setenv("ARMCAL_FK", "bogus")
     with pytest.raises(ValueError, match="ARMCAL_FK"):
         fk.backend()

@@ -5,16 +5,21 @@ The compiled kernels (:mod:`calib.kinematics.fastfk`, numba) are fast per call b
 and their cached machine code costs about 1.2 s per process. The numpy twins
 (:mod:`calib.kinematics.fk_numpy`) perform the same floating-point operations in the same
 order, so the choice never changes a result (``tests/test_fk_backends.py``); it only moves time.
-Rule (``ARMCAL_FK`` = ``auto``, the default): once numba's kernels are loaded in this process
-they serve every call; before that, numpy serves calls until the FK work done in this process
-exceeds :data:`COMPILED_AFTER_TIPS` tip evaluations (a suite worker, a GA), then numba is
-loaded. ``ARMCAL_FK=numpy`` or ``numba`` forces one backend (benchmarks, tests).
+Rule (``ARMCAL_FK`` = ``auto``, the default), a rent-or-buy choice: once numba's kernels are
+loaded in this process they serve every call; before that, numpy serves calls until this
+process has spent :data:`COMPILED_AFTER_SECONDS` in them -- about what loading numba costs, so
+no process pays more than twice the better choice -- or a single call is larger than
+:data:`COMPILED_ABOVE_WORK` tip-joint evaluations; then numba is loaded. Measured here
+(1P3R and Panda models): numpy 80-90 ns per tip-joint for 25-40 individuals, 340-1050 ns for
+one; the compiled kernels 3-9 ns; loading numba and the cached kernels 1.2-2.3 s.
+``ARMCAL_FK=numpy`` or ``numba`` forces one backend (benchmarks, tests).
 """
 
 from __future__ import annotations
 
 import os
 import sys
+import time
 
 import numpy as np
 
@@ -22,26 +27,27 @@ from . import fk_numpy
 from .chain import Chain
 from .fk_numpy import is_fast
 
-__all__ = ["tips", "collapse", "is_fast", "COMPILED_AFTER_TIPS", "backend"]
+__all__ = ["tips", "collapse", "is_fast", "COMPILED_AFTER_SECONDS", "COMPILED_ABOVE_WORK",
+           "backend"]
 
-#: tip evaluations (individuals x touches x joints) after which numba pays for its load:
-#: numpy takes about 60 ns per tip-joint here and the compiled kernel about 2 ns, so loading
-#: (about 1.2 s) pays after roughly 2e7 tip-joints
-COMPILED_AFTER_TIPS = 20_000_000
+#: seconds of numpy FK in one process after which numba is loaded (about its load time)
+COMPILED_AFTER_SECONDS = 1.0
+#: tip-joint evaluations (individuals x touches x joints) of one call above which numba is
+#: loaded at once (at ~100 ns each the numpy twin would take about a second)
+COMPILED_ABOVE_WORK = 10_000_000
 _COMPILED = "armcal.calib.kinematics.fastfk"
-_work_done = 0
+_numpy_seconds = 0.0
 
 
 def backend(work: int = 0) -> str:
     """``"numba"`` or ``"numpy"``: the backend for a call of ``work`` tip-joint evaluations."""
-    global _work_done
     choice = os.environ.get("ARMCAL_FK", "auto")
     if choice not in ("auto", "numpy", "numba"):
         raise ValueError(f"ARMCAL_FK: expected auto, numpy or numba, got {choice!r}")
     if choice != "auto":
         return choice
-    _work_done += work
-    if _COMPILED in sys.modules or _work_done > COMPILED_AFTER_TIPS:
+    if (_COMPILED in sys.modules or _numpy_seconds > COMPILED_AFTER_SECONDS
+            or work > COMPILED_ABOVE_WORK):
         return "numba"
     return "numpy"
 
@@ -63,11 +69,14 @@ def tips(chain: Chain, params: np.ndarray, joints: np.ndarray,
         from . import fastfk
 
         return fastfk.tips(chain, params, joints, parallel)
+    global _numpy_seconds
+    started = time.perf_counter()
     pk = chain.packed
     if is_fast(chain):
         out = fk_numpy.tips_fast(fk_numpy.collapse_segments(pk, flat.T), joints)
     else:
         out = fk_numpy.tips_general(*fk_numpy.collapse(pk, flat, chain.n_joints), joints)
+    _numpy_seconds += time.perf_counter() - started
     return out.reshape(*batch, joints.shape[0], 3)
 
 
