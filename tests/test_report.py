@@ -46,7 +46,8 @@ def test_weak_direction_is_flagged_from_its_share_only():
 def test_report_shows_floor_terms_yardstick_warnings_and_iso(tmp_path):
     as_run_folder(tmp_path, _records())
     text = write_report(tmp_path).read_text()
-    assert "floor: parameters [µm] | floor: reading [µm] | held-out / floor" in text
+    assert "| converged | held-out RMS [µm] | floor [µm] | held-out / floor |" in text
+    assert "floor: parameters [µm] | floor: reading [µm]" in text  # in the last section
     assert "⚠ column scale 97 %" in text  # next to the numbers, in the summary row
     assert "## Held-out error against the floor" in text
     assert "## Results explained by identifiability" in text
@@ -88,7 +89,8 @@ def test_unconverged_fits_are_flagged_everywhere(tmp_path):
     text = write_report(tmp_path).read_text()
     assert "24 ok, 0 failed. ⚠ 8 of the 24 ok cases did not converge — mdh/lm 8/8 not " \
            "converged (iteration_cap)" in text
-    assert text.count("⚠ 8/8 not converged (iteration_cap)") == 2  # summary, yardstick
+    # summary, yardstick, and the last section's two tables
+    assert text.count("⚠ 8/8 not converged (iteration_cap)") == 4
     from armcal.evaluation.reports.report import _label
 
     assert _label("mdh/lm", [r for r in recs if r["model"] == "mdh"]).endswith(

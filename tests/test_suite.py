@@ -167,6 +167,36 @@ def test_report_has_summary_table_and_plots(runs):
     assert len(manifest["cases"]) == 4
 
 
+def test_the_summary_is_short_and_every_figure_is_still_reported(runs):
+    """The summary answers at a glance (at most 11 columns: keys, n, converged, held-out,
+    floor, their ratio, uncalibrated, weak directions); every other TABLE metric is in the
+    last section's tables, and summary.csv holds every metric's mean and sd, equal to the
+    per-configuration mean over the results."""
+    import csv
+
+    from armcal.evaluation.reports.report import TABLE
+
+    _, _, out = runs
+    text = write_report(out["local1"]).read_text()
+    summary = text.split("## Summary", 1)[1].split("\n## ", 1)[0]
+    header = next(line for line in summary.splitlines() if line.startswith("| variant"))
+    assert header.count("|") - 1 <= 11, header
+    assert "held-out max [µm]" not in header and "held-out max [µm]" in text  # moved
+    assert "### ISO" not in text  # this suite has no ISO figures: no empty table
+    assert text.index("## All figures per configuration") > text.index("## Summary")
+    rows = list(csv.DictReader((out["local1"] / "summary.csv").open()))
+    recs = [r for r in read_results(out["local1"] / "results.jsonl") if r["status"] == "ok"]
+    assert sum(int(r["n"]) for r in rows) == len(recs)
+    assert {f"{k}_mean" for k, _, _ in TABLE} <= set(rows[0])
+    from armcal.evaluation.reports.tables import axes_label
+
+    for row in rows:
+        mine = [r["heldout_rms_um"] for r in recs if r["model"] == row["model"]
+                and (r.get("variant") or "-") == row["variant"] and r["method"] == row["method"]
+                and axes_label(r.get("axes", {})) == row["grid"]]
+        assert float(row["heldout_rms_um_mean"]) == pytest.approx(np.mean(mine), rel=1e-9)
+
+
 def test_a_run_leaves_the_callers_thread_settings_alone(tmp_path, monkeypatch):
     """The workers get one BLAS/OpenMP thread; the caller's environment is as it was."""
     monkeypatch.setenv("OMP_NUM_THREADS", "3")

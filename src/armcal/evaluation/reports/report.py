@@ -101,22 +101,73 @@ def _weak(recs) -> list[tuple[str, float]]:
     return out
 
 
-def summary_table(records) -> str:
+#: the summary's metric columns (the rest of TABLE is in the report's last section)
+SUMMARY_KEYS = ("heldout_rms_um", "floor_um", "floor_ratio", "uncalibrated_rms_um")
+#: the last section's two tables: the fit and floor in detail, the ISO figures
+DETAIL_TABLES = (
+    ("Fit and floor", ("heldout_max_um", "train_rms_um", "floor_param_um", "floor_reading_um",
+                       "param_error_id", "iterations", "calib_seconds")),
+    ("ISO 10360-12-style tests", ("iso_psize_um", "iso_pform_um", "iso_ldia_um",
+                                  "iso_euni_um", "iso_spat_2sigma_um", "iso_spat_max_um")),
+)
+_KEYED = ("variant", "axes", "model", "method")
+
+
+def _metric_table(records, keys, weak: bool) -> str:
+    """One row per configuration: its keys, n, converged, then mean ± sd over seeds of each
+    metric in ``keys`` that any row has (and the weak directions when ``weak``)."""
     rows = summary_rows(records)
-    groups = group(records, ["variant", "axes", "model", "method"])
-    present = [t for t in TABLE if any(math.isfinite(r[t[0]][0]) for r in rows)]
-    head = ["variant", "grid", "model", "method", "n", "converged"]
-    head += [h for _, h, _ in present]
-    head.append("weakly determined (share of param. floor)")
+    groups = group(records, list(_KEYED))
+    present = [t for t in TABLE if t[0] in keys and any(math.isfinite(r[t[0]][0]) for r in rows)]
+    head = ["variant", "grid", "model", "method", "n", "converged", *[h for _, h, _ in present]]
+    head += ["weakly determined (share of param. floor)"] if weak else []
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r, (_, recs) in zip(rows, groups.items(), strict=True):
         note = unconverged(recs)
         cells = [r["variant"], r["axes"], r["model"], r["method"], str(r["n"]),
                  f"⚠ {note}" if note else "yes"]
         cells += [mean_sd_cell(r[k][0], r[k][1], f) for k, _, f in present]
-        cells.append(", ".join(f"⚠ {n} {100 * v:.0f} %" for n, v in _weak(recs)) or "–")
+        if weak:
+            cells.append(", ".join(f"⚠ {n} {100 * v:.0f} %" for n, v in _weak(recs)) or "–")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def summary_table(records) -> str:
+    """The summary: per configuration the held-out error, its floor, their ratio and the
+    uncalibrated error (mean ± sd over seeds); every other figure is in :func:`detail_lines`
+    and summary.csv."""
+    return _metric_table(records, SUMMARY_KEYS, weak=True)
+
+
+def detail_lines(records) -> list[str]:
+    """The report's last section: every other figure of TABLE, in two tables."""
+    lines = ["## All figures per configuration", "",
+             "Mean ± sd over seeds; every figure of every configuration is also in "
+             "`summary.csv` (means and sds), and of every case in `results.jsonl`.", ""]
+    rows = summary_rows(records)
+    for title, keys in DETAIL_TABLES:
+        if any(math.isfinite(r[k][0]) for r in rows for k in keys):
+            lines += [f"### {title}", "", _metric_table(records, keys, weak=False), ""]
+    return lines
+
+
+def summary_csv(records) -> str:
+    """Every TABLE metric per configuration: keys, n, converged share, mean and sd."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["variant", "grid", "model", "method", "n", "converged_share",
+                *[f"{k}_{m}" for k, _, _ in TABLE for m in ("mean", "sd")]])
+    rows = summary_rows(records)
+    for r, (_, recs) in zip(rows, group(records, list(_KEYED)).items(), strict=True):
+        conv = sum(x.get("converged") is not False for x in recs) / len(recs)
+        w.writerow([r["variant"], r["axes"], r["model"], r["method"], r["n"], f"{conv:.4g}",
+                    *[f"{v:.10g}" if math.isfinite(v) else "" for k, _, _ in TABLE
+                      for v in r[k][:2]]])
+    return buf.getvalue()
 
 
 def yardstick_table(records) -> str:
@@ -316,6 +367,7 @@ def write_report(directory: str | Path, progress=_noop) -> Path:
     if ok:
         lines += _tables(ok, manifest, d)
         lines += _figures(ok, d, files, progress)
+        lines += detail_lines(ok)
     if failed:
         lines += ["## Failed cases", "", "| case | error |", "|---|---|"]
         lines += [f"| {r['case_id']} | {str(r.get('error', '')).replace('|', '/')} |"
@@ -323,6 +375,8 @@ def write_report(directory: str | Path, progress=_noop) -> Path:
         lines.append("")
     path = d / "report.md"
     text = "\n".join(lines)
+    if ok:
+        atomic_write_text(d / "summary.csv", summary_csv(ok))
     progress("writing report.md and report.html")
     atomic_write_text(d / "report.html",
                       markdown_to_html(text, f"Suite report: {manifest.get('suite', d.name)}"))
