@@ -227,6 +227,20 @@ MUTATIONS: tuple[Mutation, ...] = (
         "    x = c3 * p0 + s3 * p1\n",
         ("tests/test_fastfk.py::test_fast_path_matches_the_numpy_reference",),
         "the compiled FK of the population methods (GA, CMA-ES, DE) turns joint 3 wrongly"),
+    Mutation(
+        "numpy-twin-rotation-sign", "calib/kinematics/fk_numpy.py",
+        "            x = c * P[i] - s * P[k]\n",
+        "            x = c * P[i] + s * P[k]\n",
+        ("tests/test_fk_backends.py::test_general_twin_bit_for_bit",),
+        "the numpy FK of any chain arm (what `armcal calibrate --arm` runs on) turns every "
+        "revolute joint wrongly"),
+    Mutation(
+        "numpy-twin-without-column-scale", "calib/kinematics/fk_numpy.py",
+        "    p2 = p2 + d0 * k[_M0]\n",
+        "    p2 = p2 + d0\n",
+        ("tests/test_fk_backends.py::test_fast_path_twin_bit_for_bit",),
+        "the numpy FK of the 1P3R models ignores the column scale (rpy+, poe): what a one-shot "
+        "`armcal calibrate` fits"),
     # ------------------------------------------------------------------------ error terms
     Mutation(
         "encoder-term-sign", "calib/terms/model.py",
