@@ -262,3 +262,51 @@ def test_quantisation_is_a_uniform_error_over_one_count():
     d0 = rng.uniform(-0.3, 0.3, 20000)
     assert np.std(scale.read(d0, None) - d0) == pytest.approx(
         reading_sigma(0.0, 0.0, 0.0, 5e-6)[0], rel=0.03)
+
+
+@pytest.mark.slow
+def test_term_floor_against_monte_carlo_with_drawn_sizes():
+    """The floor of a term model fitted with empirical-Bayes priors (docs/calibration.md,
+    "The floor": every group at the largest size the data cannot exclude, capped at its
+    prior range), against 40 calibrations of ``rpy:encoder2`` on 4 spheres x 30 touches
+    (0.3 arcsec / 0.3 um reading noise) whose true group sizes are drawn uniformly inside
+    the prior ranges (harmonic 1: 0-8 arcsec, harmonic 2: 0-1.5 arcsec, column scale:
+    0-200 ppm; each coefficient normal of that size): pooled mean square of the held-out
+    error / mean square of the floor within [0.75, 1.25] (0.99 measured; 120 such draws gave
+    0.93, 95 % bootstrap interval [0.74, 1.14]) and at most 12.5 % of the calibrations above
+    their own predicted 95th percentile (7.5 % measured). About half of the calibrations hold
+    a group; the floor with the held groups at zero variance (the definition before issue
+    19) fails both: 1.83 and 22.5 %."""
+    model = get_model("rpy:encoder2")
+    x0 = model.nominal(nominal_parameters("rpy"))
+    js = np.array([0.3e-6, 0.3 * ARCSEC, 0.3 * ARCSEC, 0.3 * ARCSEC])
+    cap = {"encoder.harmonic1": 8 * ARCSEC, "encoder.harmonic2": 1.5 * ARCSEC,
+           "encoder.scale": 200e-6}
+    q_h = workspace_joints(joint_ranges(), 200, np.random.default_rng(1))
+    angle = np.array([p.kind == "angle" for p in model.parameters[:24]])
+    held, h2, f2, above = 0, [], [], []
+    for t in range(40):
+        rng = np.random.default_rng(1000 + t)
+        x = x0.copy()
+        x[:24] += np.where(angle, 5e-4, 1e-4) * rng.standard_normal(24)
+        tau1, tau2, tau_s = rng.uniform(0, 8.0), rng.uniform(0, 1.5), rng.uniform(0, 200e-6)
+        x[model.index("encoder.d0.scale")] = tau_s * rng.standard_normal()
+        for i in (1, 2, 3):
+            for c in "ab":
+                x[model.index(f"encoder.theta{i}.{c}1")] = tau1 * ARCSEC * rng.standard_normal()
+                x[model.index(f"encoder.theta{i}.{c}2")] = tau2 * ARCSEC * rng.standard_normal()
+        s = sphere_touches("rpy:encoder2", x, DEFAULT_CENTRES, 0.0125, 30, rng, joint_ranges(),
+                           angle_noise=0.3 * ARCSEC, d0_noise=0.3e-6)
+        arts = ArtifactSet.uniform_spheres(s.data.label_names(), 12.5)
+        res = calibrate(Problem(model, s.data, arts, x0), "lm", max_iterations=200)
+        err = aligned_errors(model.tips(res.params, q_h), model.tips(x, q_h))
+        h = float(np.sqrt(np.mean(err**2))) * 1e6
+        fl = floor(res.problem, res.u, q_h, "heldout", joint_sigma=js, reading=np.zeros(4),
+                   term_cap=cap)
+        held += any(v == 0 for v in res.problem.priors.tau.values())
+        h2.append(h**2)
+        f2.append(fl.total_um**2)
+        above.append(h > fl.p95_um)
+    assert 0.75 <= np.mean(h2) / np.mean(f2) <= 1.25, np.mean(h2) / np.mean(f2)
+    assert np.mean(above) <= 0.125, np.mean(above)
+    assert 10 <= held <= 30, held
