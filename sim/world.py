@@ -40,16 +40,21 @@ def probe_forces(world, normals: np.ndarray, rng: np.random.Generator) -> np.nda
     (N, 3): ``probe.force_n`` along each, with the scenario's touch-to-touch scatter --
     magnitude x (1 + force_scatter z), direction tilted by a Gaussian tangent vector of sd
     ``force_angle_scatter_deg`` per axis. Without scatter nothing is drawn from ``rng``."""
+    return forces_along(world.scenario.probe, world.force, normals, rng)
+
+
+def forces_along(probe, force: float, normals: np.ndarray, rng: np.random.Generator):
+    """:func:`probe_forces` for a scenario's ``probe`` block and a force [N]."""
     normals = np.atleast_2d(np.asarray(normals, float))
-    p = world.scenario.probe
-    if not (p.force_scatter or p.force_angle_scatter_deg) or not world.force:
-        return world.force * normals
+    p = probe
+    if not (p.force_scatter or p.force_angle_scatter_deg) or not force:
+        return force * normals
     tilt = np.radians(p.force_angle_scatter_deg) * rng.standard_normal(normals.shape)
     tilt -= np.einsum("ni,ni->n", tilt, normals)[:, None] * normals  # tangent part
     d = normals + tilt
     d /= np.linalg.norm(d, axis=1)[:, None]
     size = np.maximum(1.0 + p.force_scatter * rng.standard_normal(len(d)), 0.0)
-    return world.force * size[:, None] * d
+    return force * size[:, None] * d
 
 
 @dataclass(frozen=True)

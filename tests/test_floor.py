@@ -310,3 +310,43 @@ def test_term_floor_against_monte_carlo_with_drawn_sizes():
     assert 0.75 <= np.mean(h2) / np.mean(f2) <= 1.25, np.mean(h2) / np.mean(f2)
     assert np.mean(above) <= 0.125, np.mean(above)
     assert 10 <= held <= 30, held
+
+
+def test_mixture_quantile_against_sampling():
+    """mixture_chi2_quantile (the floor's 5 % point over the size draws) is the quantile of
+    the equally weighted mixture: within 2 % of 6e5 samples at the 95 % point and 5 % at the
+    5 % point (the saddlepoint's own accuracy in a lower tail of 2-4 terms), and between the
+    components' own quantiles."""
+    from armcal.calib.analysis.chisquare import mixture_chi2_quantile, weighted_chi2_quantile
+
+    rng = np.random.default_rng(4)
+    comps = [(np.array([1.0, 0.5, 0.2]), np.array([0.0, 1.0, 0.0])),
+             (np.array([3.0, 0.1]), np.array([2.0, 0.0])),
+             (np.array([0.4, 0.4, 0.4, 0.4]), None)]
+    draws = []
+    for w, d in comps:
+        b = np.zeros_like(w) if d is None else np.sqrt(d)
+        z = rng.standard_normal((200_000, len(w)))
+        draws.append(((z + b) ** 2) @ w)
+    pooled = np.concatenate(draws)
+    for q, tol in ((0.05, 0.05), (0.95, 0.02)):
+        got = mixture_chi2_quantile(comps, q)
+        assert got == pytest.approx(np.quantile(pooled, q), rel=tol)
+        own = [weighted_chi2_quantile(w, q, d) for w, d in comps]
+        assert min(own) <= got <= max(own)
+
+
+def test_size_distribution_is_a_cdf_on_the_allowed_sizes():
+    """A group's size distribution (the profile likelihood times a uniform prior on [0, cap],
+    cut where the deviance reaches 9) is a proper cdf from 0, and its draws stay inside."""
+    from armcal.calib.analysis.estimator import DEVIANCE_SUPPORT, _inverse_cdf, size_distribution
+
+    sizes = np.geomspace(1e-3, 10.0, 41)
+    deviance = (np.log(sizes / 0.5)) ** 2  # minimum at 0.5, rising both ways
+    t, cdf = size_distribution(sizes, deviance, cap=4.0)
+    assert t[0] == 0.0 and t[-1] <= 4.0 and cdf[0] == 0.0 and cdf[-1] == pytest.approx(1.0)
+    assert np.all(np.diff(cdf) >= 0) and np.all(np.diff(t) > 0)
+    end = np.exp(np.sqrt(DEVIANCE_SUPPORT)) * 0.5  # where the deviance reaches the cut
+    assert t[-1] == pytest.approx(min(end, 4.0), rel=1e-6)
+    draws = _inverse_cdf(t, cdf, (np.arange(16) + 0.5) / 16)
+    assert np.all(np.diff(draws) > 0) and 0 < draws[0] and draws[-1] <= t[-1]

@@ -59,3 +59,40 @@ def test_the_loads_lie_on_the_cap_around_the_stylus():
     cap = sc.probe.max_shank_angle_deg
     assert np.all(angle <= cap + 1e-9), angle.max()
     assert angle.max() > cap / 2
+
+
+def test_the_floors_force_term_is_the_cost_of_the_users_force():
+    """force_term_um (the floor's force term of a compliance model) predicts the RMS aligned
+    difference between the model's points under the simulator's own probing forces
+    (sim.world.probe_forces on normals drawn by the held-out set's sampler, other streams)
+    and under the force a user knows, within 10 %; it scales with the force (linear
+    compliance) and is None for a model without a compliance term."""
+    from armcal.calib import get_model
+    from armcal.calib.problem.geometry import aligned_errors
+    from armcal.calib.terms.compliance import stylus_directions
+    from armcal.evaluation.scoring.heldout import force_term_um, probing_normals, user_forces
+    from armcal.evaluation.scoring.terms import case_nominal, predict
+    from armcal.models.nominal import joint_ranges, nominal_parameters
+    from armcal.sim.world import probe_forces
+
+    sc = load_scenario("compliant")
+    model, x = case_nominal("rpy:compliance", sc)
+    x = np.array(x, float)
+    for name in model.names:
+        if name.startswith("compliance."):
+            x[model.index(name)] = 2e-4  # [rad/(N m)]: deflections of a few um at 0.2 N
+    rng = np.random.default_rng(3)
+    jr = joint_ranges()
+    q = rng.uniform(jr[:, 0], jr[:, 1], size=(300, 4))
+    term = force_term_um(model, x, q, sc, seed=5)
+    world = build_world(sc, 4)
+    s = stylus_directions(model.base, x, q)
+    base = predict(model, x, q, user_forces(model, x, q, sc))
+    cap = np.radians(sc.probe.max_shank_angle_deg)
+    ms = [np.mean(aligned_errors(predict(model, x, q, probe_forces(
+        world, probing_normals(s, cap, stream(k, 79)), stream(k, 81))), base) ** 2)
+        for k in range(20)]
+    assert term > 0.3 and term == pytest.approx(np.sqrt(np.mean(ms)) * 1e6, rel=0.1)
+    double = force_term_um(model, x, q, sc.replace({"probe.force_n": 2 * sc.probe.force_n}), 5)
+    assert double == pytest.approx(2 * term, rel=1e-4)  # linear to the rotations' 2nd order
+    assert force_term_um(get_model("rpy"), nominal_parameters("rpy"), q, sc, 5) is None

@@ -61,6 +61,13 @@ MUTATIONS: tuple[Mutation, ...] = (
         (T_YARD,),
         "the suites' floor evaluated with the readings' noise 20 % too small"),
     Mutation(
+        "floor-force-term-without-cap", "evaluation/scoring/heldout.py",
+        "    cap = np.radians(scenario.probe.max_shank_angle_deg)\n    rng = stream(seed, 83)",
+        "    cap = 0.0\n    rng = stream(seed, 83)",
+        ("tests/test_heldout.py::test_the_floors_force_term_is_the_cost_of_the_users_force",),
+        "the floor's force term as if every contact normal lay along the stylus: no force term, "
+        "the compliance models' floor too small (complete-rich held-out/floor back to 1.2)"),
+    Mutation(
         "floor-reading-term-unaligned", "calib/analysis/floor.py",
         '    total = float(np.sum(B**2)) - float(np.sum(np.einsum("nia,nik->ank", Q, B) ** 2))',
         "    total = float(np.sum(B**2))",

@@ -103,3 +103,23 @@ def weighted_chi2_quantile(weights, q: float, noncentrality=None) -> float:
     while excess(hi) < 0:
         hi *= 2.0
     return float(brentq(excess, lo, hi, xtol=1e-10 * mean, rtol=1e-8)) * scale
+
+
+def mixture_chi2_quantile(components, q: float) -> float:
+    """The q-quantile of an equally weighted mixture of weighted chi-squares: the x with
+    ``mean_j P(Q_j <= x) = q``, ``components`` a list of (weights, noncentrality) as in
+    :func:`weighted_chi2_quantile`. It lies between the components' own q-quantiles."""
+    comps = [_compact(w, d) for w, d in components]
+    comps = [c for c in comps if c[0].size]
+    if not comps:
+        return 0.0
+    own = [weighted_chi2_quantile(w * scale, q, d) for w, d, scale in comps]
+    lo, hi = min(own), max(own)
+    if hi <= lo * (1.0 + 1e-12):
+        return float(lo)
+    from scipy.optimize import brentq
+
+    def excess(x):
+        return float(np.mean([1.0 - _sf(w, d, x / scale) for w, d, scale in comps])) - q
+
+    return float(brentq(excess, lo, hi, xtol=1e-10 * hi, rtol=1e-8))

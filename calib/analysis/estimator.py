@@ -28,6 +28,13 @@ from ..linalg.subspace import RCOND, scaled_svd
 #: fraction of the median touch residual's standard deviation in the posterior of the terms
 #: (they then act as the near-exact constraints they are)
 EXACT_ROW_SHARE = 1e-3
+#: the floor averages the bias over this many draws of the term groups' sizes
+#: (:func:`term_size_draws`), drawn with this seed
+SIZE_DRAWS = 16
+SIZE_SEED = 0
+#: a group's size distribution ends where its profile deviance reaches this value
+#: (2 (l - min l) = 9: the likelihood at 1.1 % of its peak)
+DEVIANCE_SUPPORT = 9.0
 
 
 def residual_noise(problem, u: np.ndarray, joint_sigma: np.ndarray,
@@ -100,16 +107,66 @@ def term_columns(problem) -> tuple[np.ndarray, list]:
 
 
 def term_sizes(problem, cap: dict | None = None) -> dict:
-    """{group: prior standard deviation [SI]} of the truth's term groups in
-    :func:`term_posterior`: for every group, shrunk or held, the largest tau the data cannot
-    exclude (``TermPriors.tau_upper``: the upper end of its profile-likelihood interval at
-    the holding threshold), at most ``cap`` {group: SI} (a documented prior range). A group
-    the estimator holds or shrinks because its estimate was small keeps the size the data
-    leave open."""
+    """{group: the largest size [SI] the data cannot exclude}: ``TermPriors.tau_upper`` (the
+    upper end of the group's profile-likelihood interval at the holding threshold), at most
+    ``cap`` {group: SI} (a documented prior range): the sizes of the floor's upper point
+    ``floor_p95_um``."""
     pri = problem.priors
     cap = cap or {}
     return {g: max(min(pri.tau_upper.get(g, t), cap.get(g, np.inf)), 1e-30)
             for g, t in pri.tau.items()}
+
+
+def size_distribution(sizes: np.ndarray, deviance: np.ndarray,
+                      cap: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+    """The distribution of a term group's size tau given the data: (sizes (K,) [SI], cdf
+    (K,)), piecewise linear in tau. Density ``exp(-deviance / 2)`` -- the profile likelihood
+    tabulated by ``TermPriors.profile`` (flat below its first size, to tau = 0) -- times a
+    uniform prior on ``[0, cap]`` (a documented prior range), restricted to the sizes whose
+    deviance is at most :data:`DEVIANCE_SUPPORT`."""
+    t = np.concatenate([[0.0], np.asarray(sizes, float)])
+    dev = np.concatenate([[deviance[0]], np.asarray(deviance, float)])
+    if cap < t[-1]:
+        t, dev = np.append(t[t < cap], cap), np.append(dev[t < cap], np.interp(cap, t, dev))
+    beyond = np.flatnonzero((dev > DEVIANCE_SUPPORT) & (t > t[np.argmin(dev)]))
+    if beyond.size:  # the support ends where the deviance first reaches the threshold
+        i = beyond[0]
+        end = np.interp(DEVIANCE_SUPPORT, dev[i - 1:i + 1], t[i - 1:i + 1])
+        t, dev = np.append(t[:i], end), np.append(dev[:i], DEVIANCE_SUPPORT)
+    dens = np.exp(-0.5 * (dev - dev.min()))
+    cdf = np.concatenate([[0.0], np.cumsum(0.5 * (dens[1:] + dens[:-1]) * np.diff(t))])
+    if cdf[-1] <= 0:
+        return t[-1:], np.ones(1)
+    return t, cdf / cdf[-1]
+
+
+def _inverse_cdf(t: np.ndarray, cdf: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Sizes at probabilities p of the piecewise-linear density with nodes t and cdf."""
+    if t.size == 1:
+        return np.full(len(p), t[0])
+    dens = np.diff(cdf) / np.diff(t)  # mean density per interval; the linear parts solved
+    out = np.empty(len(p))
+    for j, pj in enumerate(p):
+        i = min(int(np.searchsorted(cdf, pj, side="right")) - 1, len(t) - 2)
+        out[j] = t[i] + (pj - cdf[i]) / dens[i] if dens[i] > 0 else t[i]
+    return out
+
+
+def term_size_draws(problem, cap: dict | None = None, n: int | None = None) -> list[dict]:
+    """``n`` (default :data:`SIZE_DRAWS`) equally weighted {group: tau [SI]} from the
+    groups' size distributions (:func:`size_distribution` with ``cap`` {group: SI}, the
+    groups independent): a stratified sample -- group g's k-th draw its
+    ``(pi_g(k) + 1/2) / n`` quantile, pi_g a permutation drawn with :data:`SIZE_SEED`."""
+    pri = problem.priors
+    cap = cap or {}
+    n = SIZE_DRAWS if n is None else n
+    rng = np.random.default_rng(SIZE_SEED)
+    probs = (np.arange(n) + 0.5) / n
+    columns = {}
+    for g in sorted(pri.tau):
+        t, cdf = size_distribution(*pri.profile[g], cap.get(g, np.inf))
+        columns[g] = np.maximum(_inverse_cdf(t, cdf, probs[rng.permutation(n)]), 1e-30)
+    return [{g: float(c[k]) for g, c in columns.items()} for k in range(n)]
 
 
 def _whitened(problem, u, joint_sigma, length_sigma):
@@ -136,29 +193,38 @@ def _whitened(problem, u, joint_sigma, length_sigma):
 
 
 def term_posterior(problem, u: np.ndarray, joint_sigma: np.ndarray, sizes: dict,
-                   length_sigma: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                   length_sigma: float = 0.0, rows=None) -> tuple[np.ndarray, np.ndarray]:
     """Posterior of the truth's departure from the nominal in the free term parameters,
     given the data, linearised at ``u``: (mean (k,), covariance (k, k)) [SI] over
     :func:`term_columns`. Model: the data rows whitened by the readings' noise
     (``joint_sigma``, ``length_sigma``), each term group a zero-mean Gaussian of standard
     deviation ``sizes[group]`` [SI], the geometry and the artifacts unknown (flat), the
-    geometric gauge (what the geometric model alone cannot determine) left out."""
+    geometric gauge (what the geometric model alone cannot determine) left out. ``rows``:
+    :func:`posterior_rows` of these inputs when already computed."""
+    idx, groups, s, JtJ, Jtr, Z, x_dep = (posterior_rows(problem, u, joint_sigma, length_sigma)
+                                          if rows is None else rows)
+    prec = np.zeros(len(s))
+    prec[idx] = (s[idx] / np.array([sizes[g] for g in groups])) ** 2
+    lz = Z.T @ (JtJ + np.diag(prec)) @ Z
+    shift = -Z @ np.linalg.solve(lz, Z.T @ (Jtr + prec * x_dep))
+    cov = Z @ np.linalg.solve(lz, Z.T)
+    mean = (x_dep + shift)[idx] * s[idx]
+    return mean, cov[np.ix_(idx, idx)] * np.outer(s[idx], s[idx])
+
+
+def posterior_rows(problem, u: np.ndarray, joint_sigma: np.ndarray, length_sigma: float = 0.0):
+    """What :func:`term_posterior` needs besides the sizes: (term columns, their groups,
+    column scales, J'J and J'r of the whitened data rows, the basis Z off the geometric
+    gauge, the fit's departure from the nominal in column units)."""
     idx, groups = term_columns(problem)
     s = problem.column_scales
     rt, Jt = _whitened(problem, u, joint_sigma, length_sigma)
     n = problem.n_unknowns
-    prec = np.zeros(n)
-    prec[idx] = (s[idx] / np.array([sizes[g] for g in groups])) ** 2
-    lam = Jt.T @ Jt + np.diag(prec)
     G = problem.geometry_gauge
     Z = np.linalg.svd(np.eye(n) - G @ G.T)[0][:, : n - G.shape[1]] if G.size else np.eye(n)
     x_dep = np.zeros(n)  # the fit's departure from the nominal, column units
     x_dep[idx] = ((u - problem.pack(problem.nominal, *_zero_artifacts(problem))) / s)[idx]
-    lz = Z.T @ lam @ Z
-    shift = -Z @ np.linalg.solve(lz, Z.T @ (Jt.T @ rt + prec * x_dep))
-    cov = Z @ np.linalg.solve(lz, Z.T)
-    mean = (x_dep + shift)[idx] * s[idx]
-    return mean, cov[np.ix_(idx, idx)] * np.outer(s[idx], s[idx])
+    return idx, groups, s, Jt.T @ Jt, Jt.T @ rt, Z, x_dep
 
 
 def _zero_artifacts(problem):
@@ -181,15 +247,21 @@ def bias_response(problem, u: np.ndarray, M: np.ndarray | None = None,
 
 
 def term_bias(problem, u: np.ndarray, joint_sigma: np.ndarray, M: np.ndarray | None = None,
-              cap: dict | None = None, length_sigma: float = 0.0,
-              rcond: float = RCOND) -> tuple[np.ndarray, np.ndarray] | None:
+              cap: dict | None = None, length_sigma: float = 0.0, rcond: float = RCOND,
+              upper: bool = False) -> list[tuple[np.ndarray, np.ndarray]] | None:
     """The estimator's bias ``E d`` in the free parameters (:func:`bias_response`) from the
-    truth's term parameters d_T ~ :func:`term_posterior` (sizes :func:`term_sizes` with
-    ``cap``): (mean (n_free,), covariance (n_free, n_free)) [SI]; None for a problem without
-    term priors."""
+    truth's term parameters d_T ~ :func:`term_posterior`, one (mean (n_free,), covariance
+    (n_free, n_free)) [SI] per draw of the groups' sizes (:func:`term_size_draws` with
+    ``cap``): equally weighted, their mixture is the bias's distribution given the data;
+    with ``upper``, the one at the largest sizes the data cannot exclude
+    (:func:`term_sizes`). None for a problem without term priors."""
     if problem.priors is None or not term_columns(problem)[0].size:
         return None
-    mean_t, cov_t = term_posterior(problem, u, joint_sigma, term_sizes(problem, cap),
-                                   length_sigma)
     _, E = bias_response(problem, u, M, rcond)
-    return E @ mean_t, E @ cov_t @ E.T
+    rows = posterior_rows(problem, u, joint_sigma, length_sigma)
+    draws = [term_sizes(problem, cap)] if upper else term_size_draws(problem, cap)
+    out = []
+    for sizes in draws:
+        mean_t, cov_t = term_posterior(problem, u, joint_sigma, sizes, length_sigma, rows)
+        out.append((E @ mean_t, E @ cov_t @ E.T))
+    return out

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .chisquare import weighted_chi2_quantile
+from .chisquare import mixture_chi2_quantile, weighted_chi2_quantile
 from .estimator import (  # noqa: F401  (param_covariance, residual_noise: public here too)
     estimator_map,
     param_covariance,
@@ -159,13 +159,23 @@ def param_weights(model, params: np.ndarray, free: np.ndarray, cov: np.ndarray,
     (n_free,) [SI] as ``sum_k w_k (z_k + b_k)^2``, z_k independent standard normal:
     (weights w (r,), noncentralities b^2 (r,)) -- the eigenvalues of the aligned per-point
     tip-error covariance in the whitened parameter error, and the mean's share of each."""
+    return _weights(_aligned_gram(model, params, free, joints, aligned, forces), cov, mean)
+
+
+def _aligned_gram(model, params, free, joints, aligned, forces) -> np.ndarray:
+    """H (n_free, n_free) [m^2 per SI^2]: the mean over the points ``joints`` of the aligned
+    tip Jacobian's A'A, so that a parameter error dx moves them by dx' H dx in mean square."""
     tips, Jp = _tip_jacobian(model, params, joints, forces)
     A = Jp[..., free]  # (N, 3, n_free)
     if aligned:
         Q = _rigid_basis(tips)
         A = A - np.einsum("nia,ak->nik", Q, np.einsum("nia,nik->ak", Q, A))
     A = A.reshape(-1, A.shape[-1])
-    H = A.T @ A / len(tips)
+    return A.T @ A / len(tips)
+
+
+def _weights(H: np.ndarray, cov: np.ndarray, mean: np.ndarray | None):
+    """:func:`param_weights` given the aligned Gram matrix ``H`` (:func:`_aligned_gram`)."""
     wc, Ec = np.linalg.eigh(cov)
     keep = wc > 1e-12 * max(wc.max(), 1e-300)
     L = Ec[:, keep] * np.sqrt(wc[keep])
@@ -228,20 +238,33 @@ def floor(problem, u: np.ndarray, joints: np.ndarray, at: str, *,
     params = problem.split(u)[0]
     model, free = problem.model, problem.free
     p = param_term(model, params, free, cov, joints, aligned, forces)
-    b, total, mean = 0.0, cov, None
-    if bias is not None:
-        mean, total = bias[0], cov + bias[1]
-        b = param_term(model, params, free, bias[1] + np.outer(mean, mean), joints, aligned,
-                       forces)
     reading = joint_sigma if reading is None else reading
     r = None if reading is None else reading_term(model, params, joints, reading, aligned)
-    weights, nc = param_weights(model, params, free, total, joints, aligned, forces, mean)
-    if r:
-        wr = reading_weights(model, params, joints, reading, r**2)
-        weights, nc = np.concatenate([weights, wr]), np.concatenate([nc, np.zeros_like(wr)])
-    lo, hi = (np.sqrt(weighted_chi2_quantile(weights, q, nc)) * 1e6 for q in (0.05, 0.95))
+    wr = reading_weights(model, params, joints, reading, r**2) if r else None
+
+    def with_reading(comps):
+        if wr is None:
+            return comps
+        return [(np.concatenate([w, wr]), np.concatenate([nc, np.zeros_like(wr)]))
+                for w, nc in comps]
+
+    if bias is None:
+        (w, nc), = with_reading([param_weights(model, params, free, cov, joints, aligned,
+                                               forces)])
+        lo, hi = (np.sqrt(weighted_chi2_quantile(w, q, nc)) * 1e6 for q in (0.05, 0.95))
+        return Floor(p * 1e6, None if r is None else r * 1e6, at, len(joints), 0.0,
+                     float(lo), float(hi))
+    # the bias averaged over the groups' size draws (the centre and the 5 % point), and at
+    # the largest sizes the data cannot exclude (the 95 % point)
+    second = np.mean([c + np.outer(m, m) for m, c in bias], axis=0)
+    b = param_term(model, params, free, second, joints, aligned, forces)
+    H = _aligned_gram(model, params, free, joints, aligned, forces)
+    lo = mixture_chi2_quantile(with_reading([_weights(H, cov + c, m) for m, c in bias]), 0.05)
+    (m_up, c_up), = term_bias(problem, u, joint_sigma, M, term_cap, length_sigma, upper=True)
+    (w, nc), = with_reading([_weights(H, cov + c_up, m_up)])
+    hi = weighted_chi2_quantile(w, 0.95, nc)
     return Floor(p * 1e6, None if r is None else r * 1e6, at, len(joints), b * 1e6,
-                 float(lo), float(hi))
+                 float(np.sqrt(lo) * 1e6), float(np.sqrt(hi) * 1e6))
 
 
 def floor_shares(problem, u: np.ndarray, joints: np.ndarray, cov: np.ndarray,

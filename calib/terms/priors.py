@@ -38,6 +38,10 @@ UNIT = {"fine_angle": (ARCSEC, "arcsec"), "ratio": (1e-6, "ppm"),
 #: likelihood-ratio threshold (5 % for a variance on the boundary of its range)
 LR_THRESHOLD = 2.71
 TAU_RANGE = (1e-4, 1e5)  # in the unit of the group
+#: the profile likelihood of each group's tau is tabulated at this many sizes, geometrically
+#: spaced from PROFILE_SPAN[0] to PROFILE_SPAN[1] times its upper end ``tau_upper``
+PROFILE_NODES = 41
+PROFILE_SPAN = (1e-2, 30.0)
 START_TAUS = (0.3, 3.0, 30.0)  # starting values of the optimisation, in the unit of the group
 
 
@@ -60,13 +64,18 @@ class TermPriors:
     statistic}; units: {group: (factor SI per unit, unit name)}; tau_upper: {group: the
     largest tau [SI] the data cannot exclude} -- the upper end of the profile-likelihood
     interval ``2 (nll(tau) - nll_min) <= LR_THRESHOLD``, the other groups at their estimates
-    (the size a held group can still have in the truth; capped at ``TAU_RANGE``)."""
+    (the size a held group can still have in the truth; capped at ``TAU_RANGE``);
+    profile: {group: (sizes (K,) [SI], deviance (K,))} -- the same profile likelihood
+    tabulated, as ``2 (l(tau) - min l)`` (the minimum over the table and tau = 0), at
+    :data:`PROFILE_NODES` sizes (what the floor's size distribution is made of,
+    ``calib.analysis.estimator.term_size_draws``)."""
 
     tau: dict
     sigma: float
     lr: dict
     units: dict
     tau_upper: dict = field(default_factory=dict)
+    profile: dict = field(default_factory=dict)
 
     def to_json(self) -> dict:
         def group(g):
@@ -164,12 +173,9 @@ def _profile_sigma(nll, p, held, bounds) -> float:
     return float(minimize(sub, p[:1], jac=True, method="L-BFGS-B", bounds=bounds[:1]).fun)
 
 
-def _tau_upper(nll, best, k, held, bounds) -> float:
-    """The largest tau of group k (in its unit) that the data cannot exclude: the upper end
-    of ``{t: 2 (l(t) - min l) <= LR_THRESHOLD}`` with l(t) the likelihood profiled over sigma,
-    the other groups at ``best`` (held ones held)."""
-    from scipy.optimize import brentq, minimize_scalar
-
+def _profile(nll, best, k, held, bounds):
+    """l(log tau) of group k: the likelihood profiled over sigma, the other groups at
+    ``best`` (held ones held); and l at tau = 0."""
     others = [h for h in held if h != k]
 
     def profile(log_t):
@@ -177,21 +183,42 @@ def _tau_upper(nll, best, k, held, bounds) -> float:
         p[1 + k] = log_t
         return _profile_sigma(nll, p, others, bounds)
 
+    return profile, _profile_sigma(nll, best, others + [k], bounds)
+
+
+def _tau_upper(nll, best, k, held, bounds) -> tuple[float, float]:
+    """The largest tau of group k (in its unit) that the data cannot exclude: the upper end
+    of ``{t: 2 (l(t) - min l) <= LR_THRESHOLD}`` with l(t) the likelihood profiled over sigma,
+    the other groups at ``best`` (held ones held); and min l."""
+    from scipy.optimize import brentq, minimize_scalar
+
+    profile, at_zero = _profile(nll, best, k, held, bounds)
     lo, hi = bounds[1 + k]
-    at_zero = _profile_sigma(nll, best, others + [k], bounds)
     inner = minimize_scalar(profile, bounds=(lo, hi), method="bounded",
                             options={"xatol": 1e-3})
     start = inner.x if inner.fun < at_zero else lo
-    level = min(at_zero, float(inner.fun)) + LR_THRESHOLD / 2
+    low = min(at_zero, float(inner.fun))
+    level = low + LR_THRESHOLD / 2
 
     def excess(log_t):
         return profile(log_t) - level
 
     if excess(hi) <= 0:
-        return float(np.exp(hi))
+        return float(np.exp(hi)), low
     if excess(start) >= 0:
-        return float(np.exp(start))
-    return float(np.exp(brentq(excess, start, hi, xtol=1e-4)))
+        return float(np.exp(start)), low
+    return float(np.exp(brentq(excess, start, hi, xtol=1e-4))), low
+
+
+def _tabulate(nll, best, k, held, bounds, upper: float, low: float):
+    """(sizes (K,) in the group's unit, deviance 2 (l - min l) (K,)) of group k on
+    :data:`PROFILE_NODES` sizes from ``PROFILE_SPAN`` times ``upper`` (within the bounds)."""
+    profile, _ = _profile(nll, best, k, held, bounds)
+    lo, hi = bounds[1 + k]
+    logs = np.clip(np.log(upper) + np.log(np.geomspace(*PROFILE_SPAN, PROFILE_NODES)), lo, hi)
+    logs = np.unique(logs)
+    values = np.array([profile(t) for t in logs])
+    return np.exp(logs), 2.0 * (values - min(low, float(values.min())))
 
 
 def estimate_priors(problem, u) -> TermPriors | None:
@@ -219,9 +246,13 @@ def estimate_priors(problem, u) -> TermPriors | None:
         best = _refit(nll, best, held, bounds)
     tau = {g: (0.0 if k in held else float(np.exp(best[1 + k])) * units[g][0])
            for k, g in enumerate(gnames)}
-    upper = {g: _tau_upper(nll, best, k, held, bounds) * units[g][0]
-             for k, g in enumerate(gnames)}
-    return TermPriors(tau, float(np.sqrt(np.exp(best[0]))), lr, units, upper)
+    upper, profile = {}, {}
+    for k, g in enumerate(gnames):
+        t_up, low = _tau_upper(nll, best, k, held, bounds)
+        sizes, deviance = _tabulate(nll, best, k, held, bounds, t_up, low)
+        upper[g] = t_up * units[g][0]
+        profile[g] = (sizes * units[g][0], deviance)
+    return TermPriors(tau, float(np.sqrt(np.exp(best[0]))), lr, units, upper, profile)
 
 
 def _refit(nll, best, held, bounds) -> np.ndarray:

@@ -57,7 +57,7 @@ from armcal.calib.solvers.calibrators import calibrate
 from armcal.evaluation.runs.suite import Case, method_options
 from armcal.evaluation.scoring.arms import ISO_SKIPPED, case_arm, true_arm_parameters
 from armcal.evaluation.scoring.calibrations import write_case_calibration
-from armcal.evaluation.scoring.heldout import reading_sigma_of, user_forces
+from armcal.evaluation.scoring.heldout import force_term_um, reading_sigma_of, user_forces
 from armcal.evaluation.scoring.heldout_errors import heldout_path, write_heldout_csv
 from armcal.evaluation.scoring.terms import case_nominal, extra_metrics, predict, term_caps
 from armcal.scenarios.schema import Scenario
@@ -148,10 +148,12 @@ def heldout_metrics(problem: Problem, params: np.ndarray, q_h, true_h, f_h,
 
 
 def floor_metrics(problem: Problem, u: np.ndarray, scenario: Scenario, q_h,
-                  heldout_rms_um: float, f_h=None) -> dict:
+                  heldout_rms_um: float, f_h=None, force_um: float | None = None) -> dict:
     """The floor at the held-out joints (its terms and predicted 5 % / 95 % points), the
     ratio to it, and the share of the parameter term due to the model's column scale / tilt
-    directions. f_h (N, 3) [N]: the probe forces the held-out points are predicted with."""
+    directions. f_h (N, 3) [N]: the probe forces the held-out points are predicted with;
+    force_um: the force term (:func:`armcal.evaluation.scoring.heldout.force_term_um`, a
+    compliance model's), added in quadrature to the floor and its two points."""
     js = reading_sigma_of(scenario)
     if not np.any(js > 0):
         return {}
@@ -159,10 +161,16 @@ def floor_metrics(problem: Problem, u: np.ndarray, scenario: Scenario, q_h,
     cov = param_covariance(problem, u, js, length_sigma=0.0)
     caps = term_caps(scenario, getattr(problem.model, "harmonics", 0))
     fl = floor(problem, u, q_h, "heldout", joint_sigma=js, cov=cov, forces=f_h, term_cap=caps)
-    out = {"floor_um": fl.total_um, "floor_param_um": fl.param_um,
+    total, p05, p95 = fl.total_um, fl.p05_um, fl.p95_um
+    if force_um is not None:
+        total, p05, p95 = (None if v is None else float(np.hypot(v, force_um))
+                           for v in (total, p05, p95))
+    out = {"floor_um": total, "floor_param_um": fl.param_um,
            "floor_reading_um": fl.reading_um,
-           "floor_ratio": heldout_rms_um / fl.total_um if fl.total_um > 0 else None,
-           "floor_p05_um": fl.p05_um, "floor_p95_um": fl.p95_um}
+           "floor_ratio": heldout_rms_um / total if total > 0 else None,
+           "floor_p05_um": p05, "floor_p95_um": p95}
+    if force_um is not None:
+        out["floor_force_um"] = force_um
     if problem.priors is not None:
         out["floor_bias_um"] = fl.bias_um
     for group, share in floor_shares(problem, u, q_h, cov).items():
@@ -224,8 +232,9 @@ def score_case(case: Case, dataset_path: str) -> dict:
                 "evaluations": res.evaluations, "rank": res.rank,
                 "n_unknowns": res.n_unknowns, "history": _downsample(res.history),
                 "calib_seconds": calib_seconds})
+    force_um = force_term_um(problem.model, res.params, q_h, case.scenario, case.seed)
     out.update(floor_metrics(problem, res.u, case.scenario, q_h, out["heldout_rms_um"],
-                             f_user))
+                             f_user, force_um))
     out["diagnostics"] = case_diagnostics(problem, res.u, case.scenario)
     truth = _true_params(problem.model, ds.truth, dataset_path)
     if truth is not None:

@@ -94,6 +94,38 @@ def user_forces(model, params: np.ndarray, joints: np.ndarray, scenario: Scenari
     return force * stylus_directions(model.base, params, np.asarray(joints, float))
 
 
+#: draws of the held-out points' probing forces in :func:`force_term_um`
+FORCE_DRAWS = 6
+
+
+def force_term_um(model, params: np.ndarray, joints: np.ndarray, scenario: Scenario,
+                  seed: int) -> float | None:
+    """The floor's force term [um] of a compliance model: the RMS, after the best rigid
+    alignment, of what predicting each held-out point with the force a user knows
+    (:func:`user_forces`) instead of the true one costs, under the probing protocol the
+    scenario states -- the contact normal uniform on the cap of ``probe.max_shank_angle_deg``
+    around the calibrated stylus, ``probe.force_n`` along it with the stated scatter
+    (``sim.world.forces_along``) -- averaged over :data:`FORCE_DRAWS` draws (stream (seed,
+    83)). Everything in it is what a user knows: the calibrated model, the readings, the
+    protocol. None for a model without a compliance term (it does not see the load)."""
+    f_user = user_forces(model, params, joints, scenario)
+    if f_user is None or not scenario.probe.force_n:
+        return None
+    from armcal.calib.problem.geometry import aligned_errors
+    from armcal.calib.terms.compliance import stylus_directions
+    from armcal.evaluation.scoring.terms import predict
+    from armcal.sim.world import forces_along
+
+    s = stylus_directions(model.base, params, np.asarray(joints, float))
+    cap = np.radians(scenario.probe.max_shank_angle_deg)
+    rng = stream(seed, 83)
+    base = predict(model, params, joints, f_user)
+    ms = [np.mean(aligned_errors(predict(model, params, joints, forces_along(
+        scenario.probe, float(scenario.probe.force_n), probing_normals(s, cap, rng), rng)),
+        base) ** 2) for _ in range(FORCE_DRAWS)]
+    return float(np.sqrt(np.mean(ms)) * 1e6)
+
+
 def heldout_set_chain(world, n: int):
     """The held-out set of a chain world (:mod:`armcal.evaluation.scoring.heldout`): joints
     from the one workspace sampler (stream (seed, 77)), the probing normal on the cap around
