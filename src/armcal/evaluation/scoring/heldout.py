@@ -113,14 +113,13 @@ def force_term_um(model, params: np.ndarray, joints: np.ndarray, scenario: Scena
         return None
     from armcal.calib.problem.geometry import aligned_errors
     from armcal.calib.terms.compliance import stylus_directions
-    from armcal.evaluation.scoring.terms import predict
     from armcal.sim.world import forces_along
 
     s = stylus_directions(model.base, params, np.asarray(joints, float))
     cap = np.radians(scenario.probe.max_shank_angle_deg)
     rng = stream(seed, 83)
-    base = predict(model, params, joints, f_user)
-    ms = [np.mean(aligned_errors(predict(model, params, joints, forces_along(
+    base = model.tips(params, joints, f_user)  # a compliance model: the points under a load
+    ms = [np.mean(aligned_errors(model.tips(params, joints, forces_along(
         scenario.probe, float(scenario.probe.force_n), probing_normals(s, cap, rng), rng)),
         base) ** 2) for _ in range(FORCE_DRAWS)]
     return float(np.sqrt(np.mean(ms)) * 1e6)
