@@ -285,7 +285,7 @@ class Dataset:
 
     @property
     def probes(self) -> ProbeData:
-        return ProbeData(self.labels, self.measured, self.path)
+        return ProbeData(self.labels, self.measured, self.path, time_s=self.times)
 
     def scenario_config(self):
         from armcal.scenarios.schema import scenario_from_dict

@@ -295,11 +295,19 @@ class SimResult:
     def deflections(self) -> np.ndarray:
         return self._stack("deflection")
 
+    @property
+    def times(self) -> np.ndarray | None:
+        """(N,) the touches' time stamps [s] when the dataset file records them (a thermal
+        drift is on: :func:`sim.dataset.dataset_bytes`), else None."""
+        if getattr(self.world, "thermal", None) is None:
+            return None
+        return self._stack("time")
+
     def probes(self):
         from armcal.calib.io.data import ProbeData
 
         return ProbeData(self.labels, self.measured,
-                         f"{self.world.scenario.source}: simulated touches")
+                         f"{self.world.scenario.source}: simulated touches", time_s=self.times)
 
     def truth(self) -> dict:
         from .truth import truth_dict

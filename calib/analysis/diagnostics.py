@@ -15,10 +15,11 @@ own family-wise level ``level`` (Holm's step-down correction over the family's t
 - ``column`` -- per prismatic joint: a reading error and a small rigid motion of the arm
   that vary smoothly with the joint's travel (Legendre polynomials 1..3 and 1..2 of the
   normalised travel): F-test; names a column error (tilt, scale, straightness).
-- ``drift`` -- changes against the touch order (time), four candidates: the lengths growing
-  together (a uniform thermal growth), each link's length (its length parameters times
-  themselves), each joint's zero creeping, the arm moving against the artifacts; F-tests;
-  names a change during the session.
+- ``drift`` -- changes linear in the session's time (the touches' time stamps when the data
+  carry them, else the touch order), four candidates: the lengths growing together (a
+  uniform thermal growth), each link's length (its length parameters times themselves), each
+  joint's zero creeping, the arm moving against the artifacts; F-tests; names a change
+  during the session.
 - ``mount`` -- the arm tilting under its own weight's moment about its base (the moments of
   weights at the joints' origins and the probe, about a pivot on the base's axis); F-test;
   names a compliant mount or column.
@@ -343,13 +344,21 @@ def column_candidates(space: ResidualSpace) -> list[Candidate]:
     return out
 
 
+def session_clock(data) -> np.ndarray:
+    """(N,) each touch's place in the session, normalised to [-1, 1]: its elapsed time when
+    the data carry time stamps (``data.time_s``: pauses between placements count), else its
+    row (the touch order)."""
+    t = data.time_s
+    return _normalised(np.arange(len(data), dtype=float) if t is None else np.asarray(t, float))
+
+
 def drift_candidates(space: ResidualSpace) -> list[Candidate]:
-    """Changes against the touch order (the data's row order, normalised to [-1, 1]), one
-    candidate each: the arm's lengths growing together (every length parameter times itself,
-    and the travel scale: a uniform thermal growth), each link's length on its own, each
-    joint's zero creeping, and the whole arm moving against the artifacts."""
+    """Changes linear in the session's time (:func:`session_clock`), one candidate each: the
+    arm's lengths growing together (every length parameter times itself, and the travel
+    scale: a uniform thermal growth), each link's length on its own, each joint's zero
+    creeping, and the whole arm moving against the artifacts."""
     p = space.problem
-    t = _normalised(np.arange(len(p.data), dtype=float))[:, None]
+    t = session_clock(p.data)[:, None]
     _, Jp = p._jacobian_params(space.params)
     base = p.model.base
     links = sorted({par.joint for par in base.parameters if par.kind == "length"})
@@ -477,6 +486,13 @@ DRIFT_ADVICE = {
 }
 
 
+def _drift_warnings(problem: Problem, tests: list[HypothesisTest]) -> list[str]:
+    clock = "touch order" if problem.data.time_s is None else "time stamps"
+    return [f"residuals drift with the {clock}: {t.detail['what']} (F = {t.statistic:.3g} on "
+            f"{t.dof[0]} and {t.dof[1]} dof, p = {_p(t.p)}): the arm changed during the "
+            f"session; {DRIFT_ADVICE.get(t.subject, '')}" for t in tests if t.significant]
+
+
 def warnings(problem: Problem, tests: dict) -> list[str]:
     """One line per fired diagnostic (per joint for the harmonics): effect and what to try."""
     out = []
@@ -513,12 +529,7 @@ def warnings(problem: Problem, tests: dict) -> list[str]:
             out.append(f"residuals vary with the travel of {t.detail['joint']} (F = "
                        f"{t.statistic:.3g} on {t.dof[0]} and {t.dof[1]} dof, p = {_p(t.p)}): "
                        f"the model lacks a column error; {what}")
-    for t in tests.get("drift", []):
-        if t.significant:
-            what = DRIFT_ADVICE.get(t.subject, "")
-            out.append(f"residuals drift with the touch order: {t.detail['what']} "
-                       f"(F = {t.statistic:.3g} on {t.dof[0]} and {t.dof[1]} dof, p = "
-                       f"{_p(t.p)}): the arm changed during the session; {what}")
+    out += _drift_warnings(problem, tests.get("drift", []))
     for t in tests.get("mount", []):
         if t.significant:
             loaded = problem.model.compliance or "elastic" in problem.model.terms

@@ -16,7 +16,9 @@ class ProbeData:
 
     Optional per touch: ``sigma`` (N,) [m], the standard deviation of the touch's
     residual(s) (weights 1 / sigma); ``measured`` (N, 3) [m], the probe position an external
-    instrument measured in its own frame (NaN on rows that are not external measurements).
+    instrument measured in its own frame (NaN on rows that are not external measurements);
+    ``time_s`` (N,) [s], each touch's time stamp (finite, >= 0; any epoch: only differences
+    are used, by the drift diagnostics), None when unknown.
     """
 
     labels: np.ndarray
@@ -24,6 +26,7 @@ class ProbeData:
     source: str = "<memory>"
     sigma: np.ndarray | None = None
     measured: np.ndarray | None = None
+    time_s: np.ndarray | None = None
 
     def __post_init__(self):
         j = np.asarray(self.joints, dtype=float)
@@ -53,6 +56,12 @@ class ProbeData:
                 raise ArmcalError(f"{self.source}: measured: expected shape ({n}, 3)")
             m.setflags(write=False)
             object.__setattr__(self, "measured", m)
+        if self.time_s is not None:
+            t = np.array(self.time_s, dtype=float).reshape(-1)
+            if t.shape != (n,) or not np.all(np.isfinite(t) & (t >= 0)):
+                raise ArmcalError(f"{self.source}: time_s: expected {n} finite values >= 0")
+            t.setflags(write=False)
+            object.__setattr__(self, "time_s", t)
 
     @property
     def n_joints(self) -> int:
@@ -60,6 +69,16 @@ class ProbeData:
 
     def __len__(self) -> int:
         return len(self.joints)
+
+    def subset(self, rows: np.ndarray, source: str | None = None) -> ProbeData:
+        """The touches selected by ``rows`` (a boolean mask or indices), with their optional
+        columns."""
+        def pick(x):
+            return None if x is None else x[rows]
+
+        return ProbeData(self.labels[rows], self.joints[rows],
+                         self.source if source is None else source, pick(self.sigma),
+                         pick(self.measured), pick(self.time_s))
 
     def label_names(self) -> list[str]:
         """Labels in order of first appearance."""

@@ -5,7 +5,9 @@ The 1P3R arm's columns are ``d0_mm,theta1_rad,theta2_rad,theta3_rad``; a general
 ArmDescription.columns`). Optional columns: ``sigma_um`` (every row: the standard deviation
 of that touch's residuals, its weight 1 / sigma) and ``meas_x_mm,meas_y_mm,meas_z_mm`` (the
 probe position an external instrument measured, in its own frame, on the rows of external
-labels; empty elsewhere). Other columns are ignored.
+labels; empty elsewhere) and ``time_s`` (every row: the touch's time stamp in seconds, finite
+and >= 0, any epoch; the drift diagnostics use it instead of the row order). Other columns
+are ignored; a file without the optional columns reads exactly as before.
 """
 
 from __future__ import annotations
@@ -25,14 +27,15 @@ from .table import fmt, read_table
 
 SIGMA_COLUMNS = ("sigma_um",)
 MEASURED_COLUMNS = ("meas_x_mm", "meas_y_mm", "meas_z_mm")
+TIME_COLUMNS = ("time_s",)
 
 
 def read_probe_csv(path: str | os.PathLike, arm=None) -> ProbeData:
     """Probe CSV of ``arm`` (an ArmDescription; None: the 1P3R arm) -> ProbeData (SI)."""
     columns, factors = joint_layout(arm)
-    rows, vals, (has_sigma, has_meas) = read_table(
-        path, ("artifact", *columns), columns, optional=(SIGMA_COLUMNS, MEASURED_COLUMNS),
-        blank_ok=MEASURED_COLUMNS)
+    rows, vals, (has_sigma, has_meas, has_time) = read_table(
+        path, ("artifact", *columns), columns,
+        optional=(SIGMA_COLUMNS, MEASURED_COLUMNS, TIME_COLUMNS), blank_ok=MEASURED_COLUMNS)
     labels = []
     for i, r in enumerate(rows):
         if not r[0]:
@@ -43,19 +46,27 @@ def read_probe_csv(path: str | os.PathLike, arm=None) -> ProbeData:
     if sigma is not None and not np.all(sigma > 0):
         i = int(np.flatnonzero(~(sigma > 0))[0])
         raise ArmcalError(f"{path}: data row {i + 1}, field sigma_um: expected > 0")
-    measured = vals[:, -3:] * 1e-3 if has_meas else None
+    at = n + has_sigma
+    measured = vals[:, at:at + 3] * 1e-3 if has_meas else None
+    time_s = vals[:, -1] if has_time else None
+    if time_s is not None and not np.all(time_s >= 0):
+        i = int(np.flatnonzero(~(time_s >= 0))[0])
+        raise ArmcalError(f"{path}: data row {i + 1}, field time_s: expected a time stamp "
+                          f">= 0 [s], got {time_s[i]!r}")
     return ProbeData(np.array(labels, dtype=object), joints_from_file(vals[:, :n], factors),
-                     str(path), sigma, measured)
+                     str(path), sigma, measured, time_s)
 
 
 def probe_csv_text(data: ProbeData, extra_columns: dict[str, np.ndarray] | None = None,
                    arm=None) -> str:
     """Probe CSV text (17 significant digits); ``extra_columns`` are appended as-is; the
-    touches' sigma and external measurements, when they have them, too."""
+    touches' sigma, time stamps and external measurements, when they have them, too."""
     columns, factors = joint_layout(arm)
     extra_columns = dict(extra_columns or {})
     if data.sigma is not None:
         extra_columns["sigma_um"] = data.sigma * 1e6
+    if data.time_s is not None:
+        extra_columns["time_s"] = data.time_s
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
     meas = [] if data.measured is None else list(MEASURED_COLUMNS)

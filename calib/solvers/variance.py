@@ -90,7 +90,7 @@ def weighted_problem(problem: Problem, sigmas: dict[str, float],
     d = problem.data
     floor = min(sigmas.values())
     sigma = np.array([max(sigmas[lab], 1e-12) for lab in d.labels])
-    data = ProbeData(d.labels, d.joints, d.source, sigma, d.measured)
+    data = ProbeData(d.labels, d.joints, d.source, sigma, d.measured, d.time_s)
     return Problem(problem.model, data, problem.artifacts, problem.nominal, problem.free,
                    None, length_ratio * max(floor, 1e-12))
 

@@ -74,8 +74,7 @@ def export(mcap_path: str, csv_path: str | None = None, truth_path: str | None =
             "true_z_mm": ds.tips[:, 2] * 1e3,
             "deflection_um": np.linalg.norm(ds.deflections, axis=1) * 1e6,
         })
-        write_probe_csv(csv_path, ProbeData(ds.labels, ds.measured, mcap_path), extra,
-                        None if ds.arm is None else cols)
+        write_probe_csv(csv_path, ds.probes, extra, None if ds.arm is None else cols)
     if truth_path:
         atomic_write_text(truth_path, dumps(ds.truth))
     if artifacts_path:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import numpy as np
 
 from armcal.calib.analysis.identify import analyse
-from armcal.calib.io.data import ProbeData
 from armcal.calib.problem.artifacts import artifacts_from_dict
 from armcal.calib.problem.residuals import Problem
 from armcal.calib.solvers.lm import levenberg_marquardt
@@ -59,7 +58,7 @@ def _problem(sc, res, spec: str, keep=("sphere", "bar", "cone")):
              [lab for lab in arts["points"] if "cone" in keep]
     data = res.probes()
     rows = np.isin(data.labels, labels)
-    data = ProbeData(data.labels[rows], data.joints[rows], data.source)
+    data = data.subset(rows)
     sub = {"spheres": {k: v for k, v in arts["spheres"].items() if k in labels},
            "lengths": [ln for ln in arts["lengths"] if ln["a"] in labels and ln["b"] in labels],
            "points": [p for p in arts["points"] if p in labels]}

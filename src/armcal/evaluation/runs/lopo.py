@@ -66,8 +66,7 @@ def training_set(unit: Unit, held_out: str):
     keep = [p for p in unit.positions if p != held_out]
     labels = {lab for p in keep for lab in unit.sockets(p)}
     rows = np.array([lab in labels for lab in unit.data.labels])
-    data = ProbeData(unit.data.labels[rows], unit.data.joints[rows],
-                     f"{unit.folder} without {held_out}")
+    data = unit.data.subset(rows, f"{unit.folder} without {held_out}")
     arts = {"points": [lab for p in keep for lab in unit.sockets(p)],
             "lengths": [{"a": unit.sockets(p)[0], "b": unit.sockets(p)[1],
                          "length_mm": unit.distance * 1e3} for p in keep]}

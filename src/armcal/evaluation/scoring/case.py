@@ -124,7 +124,7 @@ def _case_problem(case: Case, ds, dataset_path: str) -> Problem:
         free = select(model.parameters, case.calibrate["free"])
     elif case.calibrate.get("fix"):
         free = ~select(model.parameters, case.calibrate["fix"])
-    data = ProbeData(ds.labels, ds.measured, f"dataset {name}")
+    data = ProbeData(ds.labels, ds.measured, f"dataset {name}", time_s=ds.times)
     return Problem(model, data, arts, x0, free)
 
 
