@@ -52,7 +52,7 @@ def read_probe_csv(path: str | os.PathLike, arm=None) -> ProbeData:
     if time_s is not None and not np.all(time_s >= 0):
         i = int(np.flatnonzero(~(time_s >= 0))[0])
         raise ArmcalError(f"{path}: data row {i + 1}, field time_s: expected a time stamp "
-                          f">= 0 [s], got {time_s[i]!r}")
+                          f">= 0 [s], got {float(time_s[i]):g}")
     return ProbeData(np.array(labels, dtype=object), joints_from_file(vals[:, :n], factors),
                      str(path), sigma, measured, time_s)
 
