@@ -179,3 +179,20 @@ def test_a_growth_across_a_long_pause_is_found_with_the_time_stamps():
         ordered += diagnose(p, u, SIGMA, harmonics=4).fired("drift")
     assert timed >= 18, timed
     assert ordered <= 4, ordered
+
+
+def test_drift_on_time_stamps_keeps_its_level_in_span():
+    """60 cases the model spans, probed sphere after sphere, 5 s a touch and after one touch
+    in five a pause (exponential, mean 5 minutes): the drift family on the time stamps
+    fires in <= 8 (Binomial(60, 0.05) exceeds 8 with probability 0.003)."""
+    model, nominal = get_model("rpy"), nominal_parameters("rpy")
+    fired = 0
+    for seed in range(60):
+        true, s = _true_arm(seed % 5)
+        rng = np.random.default_rng(500 + seed)
+        q = s.true_joints + SIGMA * rng.standard_normal(s.true_joints.shape)
+        t = np.cumsum(5.0 + rng.exponential(300.0, len(q)) * (rng.random(len(q)) < 0.2))
+        p = Problem(model, ProbeData(s.data.labels, q, "<test>", time_s=t),
+                    ArtifactSet.uniform_spheres(s.data.label_names(), 15.5), nominal)
+        fired += diagnose(p, levenberg_marquardt(p).u, SIGMA, harmonics=4).fired("drift")
+    assert fired <= 8, fired
