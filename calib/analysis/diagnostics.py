@@ -17,9 +17,9 @@ own family-wise level ``level`` (Holm's step-down correction over the family's t
   normalised travel): F-test; names a column error (tilt, scale, straightness).
 - ``drift`` -- changes linear in the session's time (the touches' time stamps when the data
   carry them, else the touch order), four candidates: the lengths growing together (a
-  uniform thermal growth), each link's length (its length parameters times themselves), each
-  joint's zero creeping, the arm moving against the artifacts; F-tests; names a change
-  during the session.
+  uniform thermal growth; on an arm with a column, and the column's growth on its own),
+  each link's length (its length parameters times themselves), each joint's zero creeping,
+  the arm moving against the artifacts; F-tests; names a change during the session.
 - ``mount`` -- the arm tilting under its own weight's moment about its base (the moments of
   weights at the joints' origins and the probe, about a pivot on the base's axis); F-test;
   names a compliant mount or column.
@@ -355,8 +355,9 @@ def session_clock(data) -> np.ndarray:
 def drift_candidates(space: ResidualSpace) -> list[Candidate]:
     """Changes linear in the session's time (:func:`session_clock`), one candidate each: the
     arm's lengths growing together (every length parameter times itself, and the travel
-    scale: a uniform thermal growth), each link's length on its own, each joint's zero
-    creeping, and the whole arm moving against the artifacts."""
+    scale: a uniform thermal growth; on an arm with a column, :func:`column_growth` too),
+    each link's length on its own, each joint's zero creeping, and the whole arm moving
+    against the artifacts."""
     p = space.problem
     t = session_clock(p.data)[:, None]
     _, Jp = p._jacobian_params(space.params)
@@ -367,12 +368,27 @@ def drift_candidates(space: ResidualSpace) -> list[Candidate]:
     prism = [j for j, k in enumerate(joint_kinds(p)) if k == "prismatic"]
     travel = space.joint_jacobian[:, :, prism] * p.data.joints[:, None, prism]
     growth = np.concatenate([scale, travel], axis=2)
-    parts = (("growth", "lengths growing together", growth.sum(axis=2, keepdims=True)),
+    together = growth.sum(axis=2, keepdims=True)
+    if prism and prism[0] == 0 and links and links[0] == 0:
+        together = np.concatenate([together, column_growth(scale, travel)], axis=2)
+    parts = (("growth", "lengths growing together", together),
              ("link growth", "each link's length", growth),
              ("zero creep", "each joint's zero", space.joint_jacobian),
              ("arm drift", "the arm against the artifacts", _rigid(space.tips)))
     return [Candidate("drift", subject, space.whiten(space.touch_columns(_modulated(V, t))),
                       {"what": what}) for subject, what, V in parts]
+
+
+def column_growth(scale: np.ndarray, travel: np.ndarray) -> np.ndarray:
+    """(N, 3, 1) the growth of an arm's column (a prismatic first joint; link 0): its
+    lengths (``scale[:, :, 0]``, the first link's length parameters times themselves) and
+    its travel scale (``travel[:, :, 0]``). A column is usually steel or granite and the
+    tubes aluminium or carbon fibre (the simulator's ``thermal.column_ppm_per_k`` against
+    the tubes' material), so the two grow at different rates: with the uniform growth this
+    spans both. On an arm without a column the first link's growth is the base's offset
+    growing, a translation of the whole arm, which the uniform growth and ``arm drift``
+    already carry."""
+    return (scale[:, :, 0] + travel[:, :, 0])[:, :, None]
 
 
 def mount_candidates(space: ResidualSpace) -> list[Candidate]:
