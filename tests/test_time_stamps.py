@@ -196,3 +196,36 @@ def test_drift_on_time_stamps_keeps_its_level_in_span():
                     ArtifactSet.uniform_spheres(s.data.label_names(), 15.5), nominal)
         fired += diagnose(p, levenberg_marquardt(p).u, SIGMA, harmonics=4).fired("drift")
     assert fired <= 8, fired
+
+
+def test_the_growth_candidate_spans_a_column_and_links_of_two_materials():
+    """On the 1P3R arm (a column) the growth candidate is the probe's displacement when the
+    column (link 0's lengths and its travel) grows by a0 and the other links by a1, for any
+    a0, a1 (a steel column, aluminium tubes: the simulator's thermal section); a uniform
+    growth alone misses it by the difference."""
+    from armcal.calib.analysis.diagnostics import drift_candidates
+    from armcal.calib.analysis.residual_space import ResidualSpace
+
+    model, nominal = get_model("rpy"), nominal_parameters("rpy")
+    true, s = _true_arm(0)
+    q = s.true_joints + SIGMA * np.random.default_rng(7).standard_normal(s.true_joints.shape)
+    p = Problem(model, ProbeData(s.data.labels, q, "<test>"),
+                ArtifactSet.uniform_spheres(s.data.label_names(), 15.5), nominal)
+    space = ResidualSpace(p, levenberg_marquardt(p).u, SIGMA)
+    growth = drift_candidates(space)[0]
+    assert growth.subject == "growth" and growth.Xw.shape[1] == 2
+    params = space.params[: model.n_params]
+    a0, a1 = 11.5e-9, 23.1e-9  # a thousandth of a kelvin: linear to 1e-9
+    grown = params.copy()
+    for i, par in enumerate(model.parameters):
+        if par.kind == "length":
+            grown[i] *= 1 + (a0 if par.joint == 0 else a1)
+    qg = q.copy()
+    qg[:, 0] *= 1 + a0
+    d = model.tips(grown, qg) - model.tips(params, q)  # (N, 3)
+    t = session_clock(p.data)  # the candidates change linearly over the session
+    X = space.whiten(space.touch_columns(d[:, :, None] * t[:, None, None]))[:, 0]
+    for cols in (growth.Xw, growth.Xw[:, :1]):
+        c, *_ = np.linalg.lstsq(cols, X, rcond=None)
+        left = np.linalg.norm(X - cols @ c) / np.linalg.norm(X)
+        assert (left < 1e-6) if cols.shape[1] == 2 else (left > 1e-3), left
