@@ -315,6 +315,21 @@ MUTATIONS: tuple[Mutation, ...] = (
         "the real-data distance error in mm where um is printed (every held-out distance "
         "error 1000x too small: any spec would beat the peer)"),
     Mutation(
+        "drift-ignores-time-stamps", "calib/analysis/diagnostics.py",
+        "    t = data.time_s\n",
+        "    t = None\n",
+        ("tests/test_time_stamps.py::"
+         "test_a_growth_across_a_long_pause_is_found_with_the_time_stamps",),
+        "the drift diagnostics regress on the row order although the data carry time "
+        "stamps (a growth across a pause within each artifact's touches goes unwarned)"),
+    Mutation(
+        "probe-csv-drops-time-stamps", "calib/io/probes.py",
+        '        extra_columns["time_s"] = data.time_s\n',
+        "        pass\n",
+        ("tests/test_time_stamps.py::"
+         "test_time_stamps_round_trip_exactly_through_the_probe_csv",),
+        "the probe CSV writer leaves out the touches' time stamps (armcal export loses them)"),
+    Mutation(
         "guard-band-outside-the-mpe", "evaluation/certificate/decision.py",
         "    limit = mpe - u\n",
         "    limit = mpe + u\n",
