@@ -11,6 +11,8 @@ import time
 
 from threadpoolctl import threadpool_limits
 
+from .timing import fk_backend
+
 MODULES = ("startup_bench", "core_bench", "sim_bench", "calib_bench", "suite_bench", "lm_bench",
            "paper_bench", "arm_bench")
 
@@ -29,7 +31,9 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             raise
         t = time.perf_counter()
-        with threadpool_limits(limits=1):  # one BLAS thread: the figures are single-threaded
+        # one BLAS thread: the figures are single-threaded; in-process FK on the compiled
+        # kernels, as the figures are defined (the command-line timings run without it)
+        with threadpool_limits(limits=1), fk_backend("numba"):
             out.update(mod.run())
         print(f"benchmarks: {name} took {time.perf_counter() - t:.1f} s", file=sys.stderr)
     out["machine"] = {"cpus": os.cpu_count(), "python": platform.python_version(),

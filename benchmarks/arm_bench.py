@@ -2,7 +2,8 @@
 beside scipy's least_squares, and `armcal calibrate` of that unit from the command line.
 
 - ``fk7_tips_per_s``: tips per second of the compiled FK, the MUKCa Panda's ``rpy`` model
-  (7 revolute joints), 10^5 random configurations, one parameter set, one thread.
+  (7 revolute joints), 10^5 random configurations, one parameter set, one thread; beside it
+  ``fk7_numpy_twin_tips_per_s``, the numpy twin that one-shot commands run (the same bits).
 - ``lm_panda_seconds`` / ``lm_panda_scipy_seconds``: one real unit (MUKCa ``panda_2``: 559
   postures, 18 sockets, 9 lengths of 50 mm), ``rpy`` from the nominal URDF, the redundant
   parameters fixed (:func:`armcal.calib.analysis.identify.base_parameter_mask`), socket
@@ -35,7 +36,7 @@ from armcal.calib.problem.residuals import Problem
 from armcal.calib.solvers.calibrators import calibrate
 from armcal.models.arms import load_arm
 
-from .timing import best_seconds
+from .timing import best_seconds, fk_backend
 
 
 def mukca_dir() -> Path:
@@ -72,17 +73,22 @@ def _lm_figures() -> dict:
             "lm_panda_rms_um": ours.rms_um}
 
 
-def _fk7() -> float:
+def _fk7() -> dict:
     arm, p = panda_problem()
     m = p.model
     q = np.random.default_rng(0).uniform(arm.ranges[:, 0], arm.ranges[:, 1], (100_000, 7))
-    return 1e5 / best_seconds(lambda: m.tips(m.nominal_params, q), repeat=7)
+    out = {}
+    for key, backend in (("fk7_tips_per_s", "numba"), ("fk7_numpy_twin_tips_per_s", "numpy")):
+        with fk_backend(backend):
+            out[key] = 1e5 / best_seconds(lambda: m.tips(m.nominal_params, q), repeat=7)
+    return out
 
 
 def _cli_seconds() -> float:
     root = mukca_dir()
     urdf = root / "urdf" / "panda.urdf"
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    env.pop("ARMCAL_FK", None)  # as a user runs it: the FK backend chosen by the command
     armcal = [sys.executable, "-m", "armcal"]
     with tempfile.TemporaryDirectory() as d:
         probes, arts, cal = (str(Path(d) / n) for n in ("p.csv", "a.json", "cal.json"))
@@ -101,5 +107,5 @@ def _cli_seconds() -> float:
 
 
 def run() -> dict:
-    return {"fk7_tips_per_s": _fk7(), **_lm_figures(),
+    return {**_fk7(), **_lm_figures(),
             "calibrate_panda_cli_seconds": _cli_seconds()}

@@ -24,6 +24,7 @@ ARMCAL = [str(_SCRIPT)] if _SCRIPT.exists() else [
 def wall_seconds(cmd: list[str], cwd: Path | None = None) -> float:
     """Median wall time of ``cmd`` in a fresh process, after one warm-up run."""
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    env.pop("ARMCAL_FK", None)  # as a user runs it: the FK backend chosen by the command
     subprocess.run(cmd, check=True, env=env, capture_output=True, cwd=cwd)
     times = []
     for _ in range(REPEAT):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import time
 
 
@@ -16,3 +18,18 @@ def best_seconds(fn, *, number: int = 1, repeat: int = 5) -> float:
             fn()
         best = min(best, (time.perf_counter() - t) / number)
     return best
+
+
+@contextlib.contextmanager
+def fk_backend(name: str):
+    """Run the block with FK on one backend (``ARMCAL_FK``: ``numba``, the compiled kernels
+    the FK figures measure, or ``numpy``, their twins), restoring the caller's setting."""
+    old = os.environ.get("ARMCAL_FK")
+    os.environ["ARMCAL_FK"] = name
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop("ARMCAL_FK", None)
+        else:
+            os.environ["ARMCAL_FK"] = old
