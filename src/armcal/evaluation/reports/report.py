@@ -173,7 +173,7 @@ def summary_csv(records) -> str:
 def yardstick_table(records) -> str:
     """Held-out error against the floor, pooled over seeds, per configuration."""
     head = ["variant", "grid", "model", "method", "n", "held-out RMS over seeds [µm]",
-            "mean floor [µm] (parameters, bias, reading)", "held-out / floor [95 % CI]",
+            "mean floor [µm] (parameters, bias, reading, force)", "held-out / floor [95 % CI]",
             "seeds above their predicted 95 %"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for _, recs in group(records, ["variant", "axes", "model", "method"]).items():
@@ -187,6 +187,8 @@ def yardstick_table(records) -> str:
         fr = [r.get("floor_reading_um") for r in recs if r.get("floor_um")]
         fb = [r.get("floor_bias_um") for r in recs if r.get("floor_um")]
         bias = "–" if all(b is None for b in fb) else f"{mean_ci(fb)[0]:.2f}"
+        ff = [r.get("floor_force_um") for r in recs if r.get("floor_um")]
+        force = "–" if all(v is None for v in ff) else f"{mean_ci(ff)[0]:.2f}"
         p95 = [(r["heldout_rms_um"], r["floor_p95_um"]) for r in recs
                if r.get("floor_p95_um") is not None]
         above = (f"{sum(x > y for x, y in p95)} of {len(p95)}" if p95 else "–")
@@ -197,7 +199,7 @@ def yardstick_table(records) -> str:
             r0.get("variant") or "-", axes_label(r0.get("axes", {})),
             r0["model"] + (f" ⚠ {note}" if note else ""), r0["method"], str(n),
             f"{np.sqrt(np.mean(np.square(h))):.2f}",
-            f"{np.mean(f):.2f} ({mean_ci(fp)[0]:.2f}, {bias}, {mean_ci(fr)[0]:.2f})",
+            f"{np.mean(f):.2f} ({mean_ci(fp)[0]:.2f}, {bias}, {mean_ci(fr)[0]:.2f}, {force})",
             f"{ratio:.2f}{ci}", above]) + " |")
     return "\n".join(lines)
 
