@@ -53,7 +53,10 @@ def _results(path: Path) -> dict:
     out = {}
     for line in path.read_text().splitlines():
         r = json.loads(line)
-        out[r["case_id"]] = {k: v for k, v in r.items() if "seconds" not in k}
+        # timings vary; the provenance says where the code came from (a regular install
+        # has no git commit: "unknown"), which differs between installs by design
+        out[r["case_id"]] = {k: v for k, v in r.items()
+                             if "seconds" not in k and k not in ("armcal_commit",)}
     return out
 
 
