@@ -247,21 +247,21 @@ def bias_response(problem, u: np.ndarray, M: np.ndarray | None = None,
 
 
 def term_bias(problem, u: np.ndarray, joint_sigma: np.ndarray, M: np.ndarray | None = None,
-              cap: dict | None = None, length_sigma: float = 0.0, rcond: float = RCOND,
-              upper: bool = False) -> list[tuple[np.ndarray, np.ndarray]] | None:
+              cap: dict | None = None, length_sigma: float = 0.0, rcond: float = RCOND
+              ) -> tuple[list[tuple[np.ndarray, np.ndarray]], tuple[np.ndarray, np.ndarray]] | None:
     """The estimator's bias ``E d`` in the free parameters (:func:`bias_response`) from the
-    truth's term parameters d_T ~ :func:`term_posterior`, one (mean (n_free,), covariance
-    (n_free, n_free)) [SI] per draw of the groups' sizes (:func:`term_size_draws` with
-    ``cap``): equally weighted, their mixture is the bias's distribution given the data;
-    with ``upper``, the one at the largest sizes the data cannot exclude
-    (:func:`term_sizes`). None for a problem without term priors."""
+    truth's term parameters d_T ~ :func:`term_posterior`, as (mean (n_free,), covariance
+    (n_free, n_free)) [SI] pairs: (one per draw of the groups' sizes (:func:`term_size_draws`
+    with ``cap``) -- equally weighted, their mixture is the bias's distribution given the
+    data --, the one at the largest sizes the data cannot exclude (:func:`term_sizes`)).
+    E and the posterior's rows are computed once for all. None for a problem without term
+    priors."""
     if problem.priors is None or not term_columns(problem)[0].size:
         return None
     _, E = bias_response(problem, u, M, rcond)
     rows = posterior_rows(problem, u, joint_sigma, length_sigma)
-    draws = [term_sizes(problem, cap)] if upper else term_size_draws(problem, cap)
-    out = []
-    for sizes in draws:
+    pairs = []
+    for sizes in [*term_size_draws(problem, cap), term_sizes(problem, cap)]:
         mean_t, cov_t = term_posterior(problem, u, joint_sigma, sizes, length_sigma, rows)
-        out.append((E @ mean_t, E @ cov_t @ E.T))
-    return out
+        pairs.append((E @ mean_t, E @ cov_t @ E.T))
+    return pairs[:-1], pairs[-1]

@@ -256,11 +256,11 @@ def floor(problem, u: np.ndarray, joints: np.ndarray, at: str, *,
                      float(lo), float(hi))
     # the bias averaged over the groups' size draws (the centre and the 5 % point), and at
     # the largest sizes the data cannot exclude (the 95 % point)
-    second = np.mean([c + np.outer(m, m) for m, c in bias], axis=0)
+    draws, (m_up, c_up) = bias
+    second = np.mean([c + np.outer(m, m) for m, c in draws], axis=0)
     b = param_term(model, params, free, second, joints, aligned, forces)
     H = _aligned_gram(model, params, free, joints, aligned, forces)
-    lo = mixture_chi2_quantile(with_reading([_weights(H, cov + c, m) for m, c in bias]), 0.05)
-    (m_up, c_up), = term_bias(problem, u, joint_sigma, M, term_cap, length_sigma, upper=True)
+    lo = mixture_chi2_quantile(with_reading([_weights(H, cov + c, m) for m, c in draws]), 0.05)
     (w, nc), = with_reading([_weights(H, cov + c_up, m_up)])
     hi = weighted_chi2_quantile(w, 0.95, nc)
     return Floor(p * 1e6, None if r is None else r * 1e6, at, len(joints), b * 1e6,
