@@ -113,10 +113,11 @@ DETAIL_TABLES = (
 _KEYED = ("variant", "axes", "model", "method")
 
 
-def _metric_table(records, keys, weak: bool) -> str:
+def _metric_table(records, keys, weak: bool, rows: list[dict] | None = None) -> str:
     """One row per configuration: its keys, n, converged, then mean ± sd over seeds of each
-    metric in ``keys`` that any row has (and the weak directions when ``weak``)."""
-    rows = summary_rows(records)
+    metric in ``keys`` that any row has (and the weak directions when ``weak``); ``rows``:
+    :func:`summary_rows` of ``records`` when already computed."""
+    rows = summary_rows(records) if rows is None else rows
     groups = group(records, list(_KEYED))
     present = [t for t in TABLE if t[0] in keys and any(math.isfinite(r[t[0]][0]) for r in rows)]
     head = ["variant", "grid", "model", "method", "n", "converged", *[h for _, h, _ in present]]
@@ -148,7 +149,7 @@ def detail_lines(records) -> list[str]:
     rows = summary_rows(records)
     for title, keys in DETAIL_TABLES:
         if any(math.isfinite(r[k][0]) for r in rows for k in keys):
-            lines += [f"### {title}", "", _metric_table(records, keys, weak=False), ""]
+            lines += [f"### {title}", "", _metric_table(records, keys, False, rows), ""]
     return lines
 
 
