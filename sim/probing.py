@@ -104,6 +104,26 @@ class TouchRecord:
     time: float = 0.0
 
 
+def touch_with_ball_form(solver, form, target, force, normal, kind: str, half_angle: float, q0):
+    """The equilibrium of ``solver`` (the paper arm's or a chain arm's statics) touching
+    ``target`` (the probe-centre position of a round ball) under ``force`` (3,) [N] from
+    joints ``q0``; a ball form error ``form`` (None: a round ball) moves the target by the
+    ball's radius error in the contact direction (models.ballform), found by iterating on
+    the contact's direction in the ball's frame."""
+    eq = solver.touch(target, force, q0)
+    if form is None:
+        return eq
+    shift = np.zeros(3)
+    for _ in range(3):  # the contact direction in the ball's frame hardly moves
+        rot = solver.site_rotation(eq.joints, eq.compliance)
+        new = (form.sphere_shift(rot, normal) if kind == "sphere"
+               else form.seat_shift(rot, normal, half_angle))
+        if np.max(np.abs(new - shift)) < 1e-13:
+            break
+        shift = new
+        eq = solver.touch(target + shift, force, eq.joints)
+    return eq
+
 class Prober:
     """Solves touches of one world (one MjData: one per process)."""
 
@@ -128,20 +148,8 @@ class Prober:
         form error moves the target by the ball's radius error in the contact direction
         (models.ballform)."""
         force = self.world.force * normal if force is None else force
-        eq = self.solver.touch(target, force, q0)
-        form = self.world.ball_form
-        if form is None:
-            return eq
-        shift = np.zeros(3)
-        for _ in range(3):  # the contact direction in the ball's frame hardly moves
-            rot = self.solver.site_rotation(eq.joints, eq.compliance)
-            new = (form.sphere_shift(rot, normal) if kind == "sphere"
-                   else form.seat_shift(rot, normal, half_angle))
-            if np.max(np.abs(new - shift)) < 1e-13:
-                break
-            shift = new
-            eq = self.solver.touch(target + shift, force, eq.joints)
-        return eq
+        return touch_with_ball_form(self.solver, self.world.ball_form, target, force, normal,
+                                    kind, half_angle, q0)
 
     def record(self, index, label, kind, eq, normal, rng, time: float = 0.0,
                force=None) -> TouchRecord:

@@ -180,7 +180,10 @@ def _thermal(scenario: Scenario, arm: ArmData) -> ThermalDrift | None:
     return ThermalDrift(alphas, th.offset_k, th.drift_k_per_h / 3600.0)
 
 
-def _mount(scenario: Scenario, arm: ArmData) -> MountSpec | None:
+def mount_spec(scenario: Scenario, base_z: float | None = None) -> MountSpec | None:
+    """The base's mount tilting about its x and y axes ``mount.pivot_height_mm`` above the
+    base origin, itself at height ``base_z`` [m] (None: 0, a chain arm's base frame);
+    None: a rigid mount."""
     m = scenario.mount
     k = per_joint(m.tilt_stiffness_n_m_per_rad, 2,
                   f"{scenario.source}: mount.tilt_stiffness_n_m_per_rad")
@@ -189,7 +192,8 @@ def _mount(scenario: Scenario, arm: ArmData) -> MountSpec | None:
     if not np.all(k > 0):
         raise ArmcalError(f"{scenario.source}: mount.tilt_stiffness_n_m_per_rad: expected "
                           "both stiffnesses > 0 (0 for both: a rigid mount)")
-    return MountSpec((float(k[0]), float(k[1])), arm.column_z[0] + m.pivot_height_mm * 1e-3)
+    pivot = m.pivot_height_mm * 1e-3
+    return MountSpec((float(k[0]), float(k[1])), pivot if base_z is None else base_z + pivot)
 
 
 def build_world(scenario: Scenario, seed: int | None = None) -> World:
@@ -225,5 +229,5 @@ def build_world(scenario: Scenario, seed: int | None = None) -> World:
     return World(
         scenario, seed, arm, geometry, encoders, lay, probe, compliance, c.gravity_m_s2,
         p.force_n, play_of(scenario, arm), _thermal(scenario, arm), form,
-        _mount(scenario, arm), stylus,
+        mount_spec(scenario, arm.column_z[0]), stylus,
     )

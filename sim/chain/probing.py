@@ -20,7 +20,14 @@ import numpy as np
 from armcal.calib.errors import ArmcalError
 from armcal.scenarios.schema import Scenario
 
-from ..probing import SimResult, TouchRecord, TouchTask, session_readings, touch_tasks
+from ..probing import (
+    SimResult,
+    TouchRecord,
+    TouchTask,
+    session_readings,
+    touch_tasks,
+    touch_with_ball_form,
+)
 from ..statics import NotConverged
 from ..world import stream
 from .planner import candidates
@@ -57,21 +64,9 @@ class ChainProber:
         """The true arm's equilibrium touching the task's target (a round ball's centre)
         with the probe force along its normal; a ball form error moves the target by the
         ball's radius error in the contact direction (models.ballform)."""
-        force = self.world.force * task.normal
-        eq = self.solver.touch(task.target, force, q0)
-        form = self.world.ball_form
-        if form is None:
-            return eq
-        shift = np.zeros(3)
-        for _ in range(3):  # the contact direction in the ball's frame hardly moves
-            rot = self.solver.site_rotation(eq.joints, eq.compliance)
-            new = (form.sphere_shift(rot, task.normal) if task.kind == "sphere"
-                   else form.seat_shift(rot, task.normal, task.half_angle))
-            if np.max(np.abs(new - shift)) < 1e-13:
-                break
-            shift = new
-            eq = self.solver.touch(task.target + shift, force, eq.joints)
-        return eq
+        return touch_with_ball_form(self.solver, self.world.ball_form, task.target,
+                                    self.world.force * task.normal, task.normal, task.kind,
+                                    task.half_angle, q0)
 
     def search(self, task: TouchTask, rng: np.random.Generator) -> np.ndarray:
         """Feasible nominal postures (K, n) for the task (the planner's rules)."""

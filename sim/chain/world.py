@@ -32,7 +32,7 @@ from armcal.models.hysteresis import JointPlay
 from armcal.models.thermal import ThermalDrift
 from armcal.scenarios.schema import Scenario
 
-from ..world import per_joint, play_of, spectrum_of, stream
+from ..world import mount_spec, per_joint, play_of, spectrum_of, stream
 from .planner import PlannerArm
 
 
@@ -177,7 +177,7 @@ def build_chain_world(scenario: Scenario, seed: int | None = None) -> ChainWorld
                       lay, probe, chain_compliance(scenario, chain), _gravity(scenario,
                                                                               chain.arm),
                       p.force_n, play_of(scenario, chain.arm), chain_thermal(scenario, chain),
-                      form, chain_mount(scenario), stylus)
+                      form, mount_spec(scenario), stylus)
 
 
 def chain_thermal(scenario: Scenario, chain: ChainArm) -> ThermalDrift | None:
@@ -200,17 +200,3 @@ def chain_thermal(scenario: Scenario, chain: ChainArm) -> ThermalDrift | None:
         alphas = np.array([th.column_ppm_per_k * 1e-6]
                           + [lp.tube.material.expansion for lp in chain.links])
     return ThermalDrift(alphas, th.offset_k, th.drift_k_per_h / 3600.0)
-
-
-def chain_mount(scenario: Scenario) -> MountSpec | None:
-    """The base's mount tilting about its x and y axes ``mount.pivot_height_mm`` above the
-    base origin (None: rigid)."""
-    m = scenario.mount
-    k = per_joint(m.tilt_stiffness_n_m_per_rad, 2,
-                  f"{scenario.source}: mount.tilt_stiffness_n_m_per_rad")
-    if not np.any(k > 0):
-        return None
-    if not np.all(k > 0):
-        raise ArmcalError(f"{scenario.source}: mount.tilt_stiffness_n_m_per_rad: expected "
-                          "both stiffnesses > 0 (0 for both: a rigid mount)")
-    return MountSpec((float(k[0]), float(k[1])), m.pivot_height_mm * 1e-3)
