@@ -229,8 +229,13 @@ class LocalExecutor:
 
         if "forkserver" in mp.get_all_start_methods():
             ctx = mp.get_context("forkserver")
+            # the calibrators' backends are imported on first lookup (solvers.calibrators):
+            # a suite's workers get them, numba and the compiled FK, once, from the server
             ctx.set_forkserver_preload(["armcal.evaluation.scoring.case", "armcal.sim",
-                                        "armcal.calib.solvers.calibrators"])
+                                        "armcal.calib.solvers.calibrators",
+                                        "armcal.calib.solvers.ga", "armcal.calib.solvers.cmaes",
+                                        "armcal.calib.solvers.de",
+                                        "armcal.calib.kinematics.fastfk"])
         else:  # pragma: no cover - non-POSIX
             ctx = mp.get_context("spawn")
         self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
