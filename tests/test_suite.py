@@ -218,7 +218,9 @@ def test_close_cancels_only_when_asked():
         ex = LocalExecutor(1)
         first = ex.submit(time.sleep, 0.5)
         first.result()  # the worker is up
-        futures = [ex.submit(time.sleep, 0.3) for _ in range(4)]
+        # 8 tasks: one runs and the pool's call queue holds two more (max_workers + 1),
+        # so at least five are still pending whatever the queue thread has done by now
+        futures = [ex.submit(time.sleep, 0.3) for _ in range(8)]
         ex.close(cancel=cancel)
         cancelled = sum(f.cancelled() for f in futures)
         assert (cancelled >= 2) if cancel else (cancelled == 0 and all(f.done() for f in futures))
