@@ -59,20 +59,23 @@ def test_holm_steps_down():
 
 
 def test_false_alarms_on_in_span_data_stay_at_the_level():
-    """100 seeds of data the model spans: each family fires in <= 5 % of cases in
-    expectation (Binomial(100, 0.05) exceeds 12 with probability 0.002), and the chi-square
-    p-values are uniform."""
+    """100 seeds of data the model spans: some warning (any family: the families share the
+    level, Bonferroni) in <= 5 % of cases in expectation (Binomial(100, 0.05) exceeds 12 with
+    probability 0.002), each family at level / 6, and the chi-square p-values uniform."""
     fired = dict.fromkeys(FAMILIES, 0)
     chi2_p = []
+    warned = 0
     for seed in range(100):
         s, nominal = _touches(seed, per_sphere=16, arms=4)
         p, u = _fit(s, nominal)
         d = diagnose(p, u, SIGMA, harmonics=12)
+        assert d.family_level == pytest.approx(0.05 / 6)
         for f in FAMILIES:
             fired[f] += d.fired(f)
+        warned += bool(d.warnings)
         chi2_p.append(d.tests["chi2"][0].p)
         assert d.dof == 64 - 21  # 4 spheres x 16 touches, rank 21 (12 centres + 9 geometry)
-    assert all(n <= 12 for n in fired.values()), fired
+    assert warned <= 12 and sum(fired.values()) <= 12, (warned, fired)
     assert stats.kstest(chi2_p, "uniform").pvalue > 0.001
 
 

@@ -2,8 +2,10 @@
 
 Every diagnostic works on the whitened residuals projected off the model's span
 (:class:`calib.analysis.residual_space.ResidualSpace`: ``e``, with ``dof`` degrees of freedom),
-for any base model and terms and any estimator. Each is a family of hypothesis tests at its
-own family-wise level ``level`` (Holm's step-down correction over the family's tests):
+for any base model and terms and any estimator. Each is a family of hypothesis tests; the
+families share one family-wise level ``level``: each of the F families tested is at
+``level / F`` (Bonferroni), with Holm's step-down correction over the family's own tests, so
+on an adequate model some warning appears with probability <= ``level``:
 
 - ``chi2`` -- residual RMS against the readings' noise (only when the noise is known):
   ``|e|^2 ~ chi2(dof)``; fires when the residuals are larger than the noise explains.
@@ -21,8 +23,9 @@ own family-wise level ``level`` (Holm's step-down correction over the family's t
   each link's length (its length parameters times themselves), each joint's zero creeping,
   the arm moving against the artifacts; F-tests; names a change during the session.
 - ``mount`` -- the arm tilting under its own weight's moment about its base (the moments of
-  weights at the joints' origins and the probe, about a pivot on the base's axis); F-test;
-  names a compliant mount or column.
+  weights at the joints' origins and the probe, about a pivot on the base's axis; with the
+  model's mass model, a second candidate: the known links' weight moment, tilting about the
+  base's x and y axes); F-tests; names a compliant mount or column.
 - ``artifacts`` -- leave one artifact out (its group: a sphere, a ball bar's two spheres, a
   fixed point): the linearised deleted residuals of its rows (Sherman-Morrison-Woodbury on its
   block of the hat matrix) and the F-test of a mean shift of those rows, (q_a, dof - q_a);
@@ -33,7 +36,7 @@ unmodelled error is reported once, by the candidate that explains it best.
 
 The F-tests need no noise level (they compare the explained part with the rest of the same
 residuals), so they run on data without a stated noise too (then on the fit's own weights).
-Under the null (the model's span holds the truth, Gaussian noise) each family fires with
+Under the null (the model's span holds the truth, Gaussian noise) some family fires with
 probability <= ``level``; ``tests/test_diagnostics.py`` measures it on in-span data.
 """
 
@@ -50,7 +53,7 @@ from ..terms.model import MAX_HARMONIC, MAX_HARMONIC_GENERAL
 from ..units import ARCSEC
 from .residual_space import ResidualSpace
 
-#: default family-wise level of each diagnostic
+#: default family-wise level of all the diagnostics together
 LEVEL = 0.05
 #: highest encoder harmonic tested
 HARMONICS = 32
@@ -93,6 +96,7 @@ class Diagnostics:
     noise: str
     rms_ratio: float | None
     mode: str
+    family_level: float | None = None  # each family's level (level / the families tested)
 
     def fired(self, family: str) -> bool:
         return any(t.significant for t in self.tests.get(family, []))
@@ -101,7 +105,8 @@ class Diagnostics:
         return {
             "warnings": list(self.warnings),
             "level": self.level,
-            "correction": "Holm within each family",
+            "family_level": self.family_level,
+            "correction": "Bonferroni over the families, Holm within each",
             "dof": self.dof,
             "noise": self.noise,
             "rms_ratio": self.rms_ratio,
@@ -411,7 +416,42 @@ def mount_candidates(space: ResidualSpace) -> list[Candidate]:
         omega = np.cross(X, g)  # (N, 3): the tilt per unit weight at X, up to the stiffness
         cols += [np.cross(omega, tips), np.cross(omega, np.array([0.0, 0.0, 1.0]))]
     V = np.stack(cols, axis=2)
-    return [Candidate("mount", "weight moment", space.whiten(space.touch_columns(V)))]
+    out = [Candidate("mount", "weight moment", space.whiten(space.touch_columns(V)))]
+    known = known_weight_moment(base.chain, space.params[: base.n_params], p.data.joints, loads)
+    if known is not None:
+        out.append(Candidate("mount", "weight moment, known masses",
+                             space.whiten(space.touch_columns(tilt_columns(known, tips)))))
+    return out
+
+
+def known_weight_moment(chain, params: np.ndarray, joints: np.ndarray, loads):
+    """(N, 3) [N m] the moment of the model's known link weights (``loads``: a mass and a
+    centre of mass at q = 0 per joint's link, gravity) about the base origin at each touch's
+    joints, or None without a mass model. The probe's trigger force is left out (about 1 N
+    against tens of newtons of weight)."""
+    from ..terms.compliance import joint_ops
+
+    ops = joint_ops(chain)
+    if loads is None or len(loads.mass) != len(ops) or not np.any(loads.mass > 0):
+        return None
+    R0, o0, _ = chain.poses_after(params, np.zeros((1, chain.n_joints)), ops)
+    R, o, _ = chain.poses_after(params, joints, ops)  # (links, N, 3, 3), (links, N, 3)
+    local = np.einsum("lji,lj->li", R0[:, 0], loads.com - o0[:, 0])  # (links, 3) link frames
+    X = o + np.einsum("lnij,lj->lni", R, local)  # (links, N, 3) centres of mass
+    return np.einsum("l,lni->ni", loads.mass, np.cross(X, loads.gravity))
+
+
+def tilt_columns(moment: np.ndarray, tips: np.ndarray) -> np.ndarray:
+    """(N, 3, 4) probe displacements of a mount tilting about the base's x and y axes in
+    proportion to the moment's x and y parts (N, 3) (two unknown compliances), about a pivot
+    on the base's z axis (its height unknown: the tilt times the axis)."""
+    z = np.array([0.0, 0.0, 1.0])
+    cols = []
+    for a in (0, 1):
+        omega = np.zeros_like(moment)
+        omega[:, a] = moment[:, a]
+        cols += [np.cross(omega, tips), np.cross(omega, z)]
+    return np.stack(cols, axis=2)
 
 
 def artifact_tests(space: ResidualSpace, deleted=None) -> list[HypothesisTest]:
@@ -457,26 +497,33 @@ def diagnose(problem: Problem, u: np.ndarray, joint_sigma=None, *, level: float 
     (None: the problem's; 0: exact); ``refit(problem, u0) -> u``: leave each artifact out by
     refitting with it (:mod:`calib.analysis.loao`) instead of the linearised form.
 
-    chi2 is tested on the model as fitted; harmonics, column and drift together by forward
-    selection (:func:`select`), each at its own level; the artifacts given what those found
-    (their columns join the model), so one unmodelled error is reported once, by the family
-    that names it best."""
+    ``level``: the family-wise level of all the diagnostics together; each of the F families
+    that has a test runs at ``level / F``. chi2 is tested on the model as fitted; harmonics,
+    column, drift and mount together by forward selection (:func:`select`); the artifacts
+    given what those found (their columns join the model), so one unmodelled error is
+    reported once, by the family that names it best."""
     from .loao import exact_deleted
 
     space = ResidualSpace(problem, u, joint_sigma, length_sigma)
     dof = space.dof
-    tests = {"chi2": holm(chi2_test(space), level)}
-    found, space = select(space, {"harmonics": harmonic_candidates(space, harmonics),
-                                  "column": column_candidates(space),
-                                  "drift": drift_candidates(space),
-                                  "mount": mount_candidates(space)}, level)
+    chi2 = chi2_test(space)
+    candidates = {"harmonics": harmonic_candidates(space, harmonics),
+                  "column": column_candidates(space),
+                  "drift": drift_candidates(space),
+                  "mount": mount_candidates(space)}
+    n_families = (bool(chi2) + sum(bool(c) for c in candidates.values())
+                  + bool(space.groups))
+    each = level / max(n_families, 1)  # Bonferroni over the families
+    tests = {"chi2": holm(chi2, each)}
+    found, space = select(space, candidates, each)
     tests.update(found)
     deleted = None if refit is None else exact_deleted(space, refit)
-    tests["artifacts"] = holm(artifact_tests(space, deleted), level)
+    tests["artifacts"] = holm(artifact_tests(space, deleted), each)
     rms = tests["chi2"][0].detail["rms_ratio"] if tests["chi2"] else None
     noise = "stated" if space.noise_known else "not stated: the fit's weights, F-tests only"
     mode = "linear" if refit is None else "exact"
-    return Diagnostics(warnings(problem, tests), tests, level, dof, noise, rms, mode)
+    return Diagnostics(warnings(problem, tests), tests, level, dof, noise, rms, mode,
+                       family_level=each)
 
 
 # --------------------------------------------------------------------------- warnings

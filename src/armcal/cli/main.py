@@ -55,8 +55,9 @@ def _add_diagnostics_arg(p: argparse.ArgumentParser, note: str = "") -> None:
                         "none" + note)
     p.add_argument("--diagnostics-level", type=number(0, 0.5, lo_open=True), default=0.05,
                    dest="diagnostics_level",
-                   help="family-wise level of each diagnostic (default 0.05; 0.0083 holds "
-                        "all six together at 5 %%)")
+                   help="family-wise level of all the diagnostics together (default 0.05: "
+                        "some warning on an adequate model in at most 5 %% of calibrations; "
+                        "each of the F families tested at level / F)")
 
 
 def _calibrate_parser(sub) -> None:

@@ -26,9 +26,10 @@ MATTERS = 0.20
 
 INTRO = (
     "What `armcal calibrate` tells a user who has no truth (docs/calibration.md, 'Model "
-    "adequacy'): the share of cases in which each diagnostic fired (each family at its own "
-    "5 % level, Holm-corrected within the family) and in which any warning was printed, with "
-    "95 % Wilson intervals. On data the model spans, each family should fire in about 5 % of "
+    "adequacy'): the share of cases in which each diagnostic fired and in which any warning "
+    "was printed, with 95 % Wilson intervals. The diagnostics share one family-wise level of "
+    "5 %: each of the F families is tested at 5 % / F (Bonferroni), Holm-corrected within "
+    "the family. On data the model spans, some warning should appear in at most 5 % of "
     "cases; on data with an error the model lacks that moves the held-out error, they should "
     "fire.")
 
