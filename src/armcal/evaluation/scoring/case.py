@@ -187,7 +187,7 @@ def case_diagnostics(problem: Problem, u: np.ndarray, scenario: Scenario) -> dic
             "min_p": {f: min((t.p for t in ts), default=None) for f, ts in d.tests.items()},
             "significant": sorted(t.subject for ts in d.tests.values() for t in ts
                                   if t.significant),
-            "rms_ratio": d.rms_ratio, "dof": d.dof}
+            "rms_ratio": d.rms_ratio, "dof": d.dof, "family_level": d.family_level}
 
 
 def _true_params(model, truth: dict, where: str) -> np.ndarray | None:
