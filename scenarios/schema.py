@@ -282,8 +282,22 @@ class StylusConfig:
     youngs_modulus_gpa: float = _f(200.0, 1.0, 2000.0)
 
 
+@dataclass(frozen=True)
+class SessionConfig:
+    """The session's protocol beyond the artifacts' plans: ``closing_check`` names a sphere
+    artifact (type "sphere", not ``plan = "explicit"``) probed again at the end of the session
+    with ``closing_points`` random touches over its own pole and cap (a closing check of a
+    reference sphere, as ISO 10360-12 / VDI/VDE 2617 practice re-probes one); "" = none. The
+    re-probe is a placement of its own after every artifact's, with the sphere's label: the
+    calibration fits one centre to both visits (the sphere did not move)."""
+
+    closing_check: str = _f("", doc="a sphere artifact's name; '' = no closing check")
+    closing_points: int = _f(20, 1, 10000, doc="touches of the closing re-probe")
+
+
 #: the sections above: left out of ``Scenario.to_dict()`` while equal to their defaults
-OPTIONAL_SECTIONS = ("encoder_spectrum", "backlash", "mount", "thermal", "ball_form", "stylus")
+OPTIONAL_SECTIONS = ("encoder_spectrum", "backlash", "mount", "thermal", "ball_form", "stylus",
+                     "session")
 
 
 # ------------------------------------------------------- explicit touch plans (armcal plan)
@@ -360,6 +374,19 @@ class ArtifactConfig:
     touches: tuple[TouchConfig, ...] = _f((), length=(0, 10000), doc="plan = explicit")
 
 
+def _check_closing(sc) -> None:
+    """``session.closing_check``: "" or the name of a sphere artifact with a planned (not
+    explicit) touch plan."""
+    name = sc.session.closing_check
+    if not name:
+        return
+    ok = [a.name for a in sc.artifacts if a.type == "sphere" and a.plan != "explicit"]
+    if name not in ok:
+        want = ", ".join(ok) if ok else "none in this scenario"
+        raise ArmcalError(f"{sc.source}: session.closing_check: expected \"\" or the name of a "
+                          f"sphere artifact without plan = \"explicit\" ({want}), got {name!r}")
+
+
 @dataclass(frozen=True)
 class Scenario:
     name: str = _f("scenario")
@@ -381,6 +408,7 @@ class Scenario:
     thermal: ThermalConfig = field(default_factory=ThermalConfig)
     ball_form: BallFormConfig = field(default_factory=BallFormConfig)
     stylus: StylusConfig = field(default_factory=StylusConfig)
+    session: SessionConfig = field(default_factory=SessionConfig)
     artifacts: tuple[ArtifactConfig, ...] = _f((), length=(1, 64))
     source: str = field(default="<memory>", compare=False)
 
@@ -396,6 +424,13 @@ class Scenario:
             _check_touches(a, f"{self.source}: artifacts[{i}] ({a.name})")
         if self.errors.mode == "explicit" and len(self.errors.frames) not in (0, 4):
             raise ArmcalError(f"{self.source}: errors.frames: expected 0 or 4 joint frames")
+        _check_closing(self)
+
+    def closing_artifact(self) -> ArtifactConfig | None:
+        """The sphere artifact re-probed at the end of the session (``session.closing_check``),
+        None without a closing check."""
+        name = self.session.closing_check
+        return next((a for a in self.artifacts if a.name == name), None) if name else None
 
     def to_dict(self) -> dict:
         """Plain dictionary (lists, no source) accepted by :func:`scenario_from_dict`; the

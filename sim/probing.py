@@ -42,7 +42,8 @@ class TouchTask:
 
 
 def touch_tasks(world: World) -> list[TouchTask]:
-    """Every touch of the scenario in order (placements in file order), with its time stamp
+    """Every touch of the scenario in order (placements in file order, then the closing check
+    of section ``session``: :func:`closing_tasks`), with its time stamp
     (scenario section ``thermal``: ``touch_seconds``, ``placement_seconds``) and, with a
     thermal drift, the arm's temperature then."""
     tasks: list[TouchTask] = []
@@ -69,6 +70,7 @@ def touch_tasks(world: World) -> list[TouchTask]:
             tasks.append(TouchTask(len(tasks), p_idx, j, label, kind, targets[j], normals[j],
                                    shank, None if postures is None else postures[j],
                                    half_angle=half))
+    tasks += closing_tasks(world, len(groups), len(tasks), max_shank)
     th = sc.thermal
     times = time_stamps(np.array([t.placement for t in tasks]), th.touch_seconds,
                         th.placement_seconds)
@@ -76,6 +78,23 @@ def touch_tasks(world: World) -> list[TouchTask]:
              else np.zeros(len(times)))
     return [replace(t, time=float(x), temperature=float(dt))
             for t, x, dt in zip(tasks, times, temps, strict=True)]
+
+
+def closing_tasks(world: World, placement: int, start: int, max_shank: float) -> list[TouchTask]:
+    """The closing check (scenario section ``session``): ``closing_points`` random touches of
+    the sphere ``closing_check`` over its own pole and cap, as placement ``placement`` (after
+    every artifact's) with task indices from ``start``, under the sphere's label (one centre
+    for both visits); [] without a closing check."""
+    sc = world.scenario
+    art = sc.closing_artifact()
+    if art is None:
+        return []
+    t = next(s for s in world.layout.spheres if s.label == art.name)
+    n = sc.session.closing_points
+    normals = plans.cap_normals("random", n, t.pole, t.cap, stream(world.seed, 3, placement))
+    targets = t.centre + (t.radius + world.probe.ball_radius) * normals
+    return [TouchTask(start + j, placement, j, t.label, "sphere", targets[j], normals[j],
+                      max_shank) for j in range(n)]
 
 
 @dataclass(frozen=True)
