@@ -32,10 +32,7 @@ def without(problem: Problem, labels) -> Problem:
     drop = set(labels)
     keep = np.array([lab not in drop for lab in problem.data.labels])
     d = problem.data
-    data = replace(d, labels=d.labels[keep], joints=d.joints[keep],
-                   source=f"{d.source} without {'+'.join(sorted(drop))}",
-                   sigma=None if getattr(d, "sigma", None) is None else d.sigma[keep],
-                   measured=None if getattr(d, "measured", None) is None else d.measured[keep])
+    data = d.subset(keep, f"{d.source} without {'+'.join(sorted(drop))}")
     a = problem.artifacts
     kept = [k for k, x in enumerate(a.lengths) if x[0] not in drop and x[1] not in drop]
     sigmas = getattr(a, "length_sigmas", ())

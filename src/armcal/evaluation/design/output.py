@@ -81,6 +81,7 @@ def planned_scenario(st: Setup, P: Plan, name: str | None = None) -> dict:
     from dataclasses import asdict
 
     d = st.scenario.to_dict()
+    d.pop("session", None)  # a closing check re-probes a planned sphere: not part of a plan
     arts = []
     for i in sorted(range(len(P.design.placements)),
                     key=lambda i: _file_order(st.scenario, P.design.placements[i])):
