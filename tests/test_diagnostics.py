@@ -17,7 +17,7 @@ from armcal.calib.io.data import ProbeData
 from armcal.calib.problem.artifacts import ArtifactSet
 from armcal.calib.problem.residuals import Problem
 from armcal.calib.solvers.lm import levenberg_marquardt
-from armcal.calib.terms.compliance import joint_ops
+from armcal.calib.terms.compliance import joint_ops, stylus_directions
 from armcal.calib.units import ARCSEC
 from armcal.models import joint_ranges, nominal_parameters
 from armcal.sim.synthetic import DEFAULT_CENTRES, perturb, sphere_touches
@@ -61,7 +61,7 @@ def test_holm_steps_down():
 def test_false_alarms_on_in_span_data_stay_at_the_level():
     """100 seeds of data the model spans: some warning (any family: the families share the
     level, Bonferroni) in <= 5 % of cases in expectation (Binomial(100, 0.05) exceeds 12 with
-    probability 0.002), each family at level / 6, and the chi-square p-values uniform."""
+    probability 0.002), each family at level / 7, and the chi-square p-values uniform."""
     fired = dict.fromkeys(FAMILIES, 0)
     chi2_p = []
     warned = 0
@@ -69,7 +69,7 @@ def test_false_alarms_on_in_span_data_stay_at_the_level():
         s, nominal = _touches(seed, per_sphere=16, arms=4)
         p, u = _fit(s, nominal)
         d = diagnose(p, u, SIGMA, harmonics=12)
-        assert d.family_level == pytest.approx(0.05 / 6)
+        assert d.family_level == pytest.approx(0.05 / 7)
         for f in FAMILIES:
             fired[f] += d.fired(f)
         warned += bool(d.warnings)
@@ -291,3 +291,67 @@ def test_artifact_groups_and_the_block_path(monkeypatch):
     blocks = ResidualSpace(p2, u2, SIGMA)
     assert blocks.dof == dense.dof
     assert np.allclose(blocks.e, dense.e, rtol=0, atol=1e-9 * np.abs(dense.e).max())
+
+
+def _displaced(s, displacement):
+    """Readings whose rigid-arm probe centre is the true one minus ``displacement(n, st)``
+    (N, 3) [m] -- n the true outward normal of each touch, st the true stylus direction --
+    what the encoders report when the probe's true centre is held off the rigid arm's (a
+    bending stylus, an out-of-round ball); found by Gauss-Newton steps on the readings."""
+    chain = get_model("rpy").base.chain
+    centres = s.centres[[int(lab[1:]) for lab in s.data.labels]]
+    tips = chain.tips(s.true_params, s.true_joints)
+    n = (tips - centres) / np.linalg.norm(tips - centres, axis=1)[:, None]
+    st = stylus_directions(get_model("rpy").base, s.true_params, s.true_joints)
+    target = tips - displacement(n, st)
+    q = s.true_joints.copy()
+    for _ in range(3):
+        _, J = chain.jacobian_joints(s.true_params, q)  # (N, 3, 4)
+        r = target - chain.tips(s.true_params, q)
+        q = q + np.einsum("nij,nj->ni", np.linalg.pinv(J), r)
+    assert np.max(np.abs(chain.tips(s.true_params, q) - target)) < 1e-12
+    return q + (s.data.joints - s.true_joints)  # the same reading noise
+
+
+def test_a_bending_stylus_and_an_out_of_round_ball_are_found():
+    """Sphere touches whose probe centre is held off the rigid arm's by a stylus bending
+    under a 1 N trigger force (3 um per N across the stylus: n - st (st.n)) or by a ball whose
+    radius varies by a degree-3 zonal harmonic of the contact direction about the stylus
+    (4 um amplitude; on these 96 touches 2 um is not seen, with 22 columns against 75 dof):
+    the probe family names the effect in >= 18 of 20 cases and not the other one in more
+    than 2; on the same arms without it (test above) it is among the families held at the
+    level."""
+    def stylus(n, st):
+        return 3e-6 * (n - st * np.einsum("ni,ni->n", st, n)[:, None])
+
+    def ball(n, st):
+        c = -np.einsum("ni,ni->n", st, -n)  # cos of the contact direction from the ball's pole
+        return 4e-6 * (2.5 * c**3 - 1.5 * c)[:, None] * n
+
+    for effect, name in ((stylus, "stylus bending"), (ball, "ball form")):
+        named = other = 0
+        for seed in range(20):
+            s, nominal = _touches(300 + seed)
+            p, u = _fit(s, nominal, _displaced(s, effect))
+            d = diagnose(p, u, SIGMA, harmonics=8)
+            named += any(t.significant and t.subject == name for t in d.tests["probe"])
+            other += any(t.significant and t.subject != name for t in d.tests["probe"])
+        assert named >= 18 and other <= 2, (name, named, other)
+
+
+def test_a_candidate_direction_the_model_nearly_spans_is_not_tested():
+    """A 10 um ball form on 96 touches: once its 22 columns join the model, a column
+    candidate keeps one direction at 3e-5 of its norm, part of a parameter combination the
+    rank rule left out of the model, where the fit's residual sits; testing it gave F = 5e15
+    and fired the column and artifact families. Such directions (below NEAR_SPAN) are not
+    tested: only chi2 and the probe family fire."""
+    def ball(n, st):
+        c = np.einsum("ni,ni->n", st, n)
+        return 1e-5 * (2.5 * c**3 - 1.5 * c)[:, None] * n
+
+    for seed in range(5):
+        s, nominal = _touches(300 + seed)
+        p, u = _fit(s, nominal, _displaced(s, ball))
+        d = diagnose(p, u, SIGMA, harmonics=8)
+        assert {f for f in FAMILIES if d.fired(f)} == {"chi2", "probe"}
+        assert max(t.statistic for f in ("column", "drift", "mount") for t in d.tests[f]) < 1e3

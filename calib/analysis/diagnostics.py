@@ -26,12 +26,18 @@ on an adequate model some warning appears with probability <= ``level``:
   weights at the joints' origins and the probe, about a pivot on the base's axis; with the
   model's mass model, a second candidate: the known links' weight moment, tilting about the
   base's x and y axes); F-tests; names a compliant mount or column.
+- ``probe`` -- sphere touches only: the stylus bending under the trigger force (the
+  displacement ``n - s (s.n)``, n the contact normal, s the stylus: the force's part across
+  the stylus, one unknown compliance x force) and the probe ball's form (its radius varying
+  with the contact direction in the last joint's frame: monomials of degrees 3 and 4, which
+  span the spherical harmonics of degrees 0..4); F-tests; names a bending stylus or an
+  out-of-round ball.
 - ``artifacts`` -- leave one artifact out (its group: a sphere, a ball bar's two spheres, a
   fixed point): the linearised deleted residuals of its rows (Sherman-Morrison-Woodbury on its
   block of the hat matrix) and the F-test of a mean shift of those rows, (q_a, dof - q_a);
   names an artifact the others do not agree with. ``mode="exact"`` refits without it.
 
-Harmonics, column, drift and mount are selected forward together (:func:`select`): one
+Harmonics, column, drift, mount and probe are selected forward together (:func:`select`): one
 unmodelled error is reported once, by the candidate that explains it best.
 
 The F-tests need no noise level (they compare the explained part with the rest of the same
@@ -42,6 +48,7 @@ probability <= ``level``; ``tests/test_diagnostics.py`` measures it on in-span d
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -59,7 +66,16 @@ LEVEL = 0.05
 HARMONICS = 32
 #: a candidate column whose projection keeps less than this of its norm is in the span
 IN_SPAN = 1e-6
-FAMILIES = ("chi2", "harmonics", "column", "drift", "mount", "artifacts")
+#: a direction of a candidate's projected columns whose singular value is below this times
+#: the candidate's largest column norm is (nearly) in the model's span and not tested: what
+#: is left of it is rounding, or the part of a direction the rank rule dropped from the model
+#: (a weakly identified parameter combination), and its F would be arbitrary
+NEAR_SPAN = 1e-3
+FAMILIES = ("chi2", "harmonics", "column", "drift", "mount", "probe", "artifacts")
+#: degrees of the monomials of the ball-form candidate (degrees 3 and 4 on the unit sphere
+#: span the spherical harmonics of degrees 0..4; 0 and 1, the radius and the probe's offset,
+#: are in every model)
+BALL_FORM_DEGREES = (3, 4)
 #: 1 - leverage below which an artifact alone determines a direction (not cross-validated)
 LEVERAGE_ONE = 1e-6
 
@@ -144,7 +160,9 @@ def f_test_projected(space: ResidualSpace, Xw: np.ndarray, Xt: np.ndarray):
         return None
     Xk = Xt[:, keep]
     U, S, Vt = np.linalg.svd(Xk, full_matrices=False)
-    good = S > 1e-8 * S[0]
+    good = S > max(1e-8 * S[0], NEAR_SPAN * float(np.linalg.norm(Xw[:, keep], axis=0).max()))
+    if not good.any():
+        return None
     q = int(good.sum())
     if q >= space.dof:
         return None
@@ -182,7 +200,8 @@ def f_tests_projected(space: ResidualSpace, Xws: list, Xts: list, nws: list | No
         nw = np.stack([nws[n] for n in idx])
         U, S, Vt = np.linalg.svd(Xt, full_matrices=False)
         whole = (nt > IN_SPAN * np.maximum(nw, 1e-300)).all(axis=1) & (
-            S > 1e-8 * S[:, :1]).all(axis=1) & (S.shape[1] < space.dof)
+            S > np.maximum(1e-8 * S[:, :1], NEAR_SPAN * nw.max(axis=1, keepdims=True))
+        ).all(axis=1) & (S.shape[1] < space.dof)
         every = np.ones(S.shape[1], dtype=bool)
         for g, n in enumerate(idx):  # U[g][:, every]: the layout f_test_projected has, same bits
             out[n] = (_f_statistic(space, U[g][:, every].T @ space.e, S[g], Vt[g][every])
@@ -424,6 +443,30 @@ def mount_candidates(space: ResidualSpace) -> list[Candidate]:
     return out
 
 
+def probe_candidates(space: ResidualSpace) -> list[Candidate]:
+    """The stylus bending and the ball's form (module docstring), from the sphere touches;
+    none without sphere touches."""
+    from ..terms.compliance import joint_ops, stylus_directions
+
+    p = space.problem
+    if not len(p.sphere_rows):
+        return []
+    base = p.model.base
+    params = space.params[: base.n_params]
+    n = np.zeros((len(p.data), 3))
+    n[p.sphere_rows] = space.normals
+    s = stylus_directions(base, params, p.data.joints)  # (N, 3) up the stylus
+    across = n - s * np.einsum("ni,ni->n", s, n)[:, None]  # the force's part across it
+    R, _, _ = base.chain.poses_after(params, p.data.joints, joint_ops(base.chain)[-1:])
+    d = np.einsum("nji,nj->ni", R[0], -n)  # contact direction on the ball, last joint's frame
+    mono = [np.prod(d[:, list(e)], axis=1) for deg in BALL_FORM_DEGREES
+            for e in itertools.combinations_with_replacement(range(3), deg)]
+    form = n[:, :, None] * np.stack(mono, axis=1)[:, None, :]  # (N, 3, 25) radial
+    return [Candidate("probe", "stylus bending", space.whiten(space.touch_columns(
+                across[:, :, None]))),
+            Candidate("probe", "ball form", space.whiten(space.touch_columns(form)))]
+
+
 def known_weight_moment(chain, params: np.ndarray, joints: np.ndarray, loads):
     """(N, 3) [N m] the moment of the model's known link weights (``loads``: a mass and a
     centre of mass at q = 0 per joint's link, gravity) about the base origin at each touch's
@@ -510,7 +553,8 @@ def diagnose(problem: Problem, u: np.ndarray, joint_sigma=None, *, level: float 
     candidates = {"harmonics": harmonic_candidates(space, harmonics),
                   "column": column_candidates(space),
                   "drift": drift_candidates(space),
-                  "mount": mount_candidates(space)}
+                  "mount": mount_candidates(space),
+                  "probe": probe_candidates(space)}
     n_families = (bool(chi2) + sum(bool(c) for c in candidates.values())
                   + bool(space.groups))
     each = level / max(n_families, 1)  # Bonferroni over the families
@@ -554,6 +598,27 @@ def _drift_warnings(problem: Problem, tests: list[HypothesisTest]) -> list[str]:
     return [f"residuals drift with the {clock}: {t.detail['what']} (F = {t.statistic:.3g} on "
             f"{t.dof[0]} and {t.dof[1]} dof, p = {_p(t.p)}): the arm changed during the "
             f"session; {DRIFT_ADVICE.get(t.subject, '')}" for t in tests if t.significant]
+
+
+#: what each probe finding means and what to try
+PROBE_ADVICE = {
+    "stylus bending": ("residuals follow the probe force's part across the stylus", "the "
+                       "stylus bends under the trigger force: use a shorter or stiffer stylus, "
+                       "or a model with the probe's compliance"),
+    "ball form": ("residuals follow the contact direction on the probe ball", "the ball is "
+                  "out of round (worn, damaged or dirty): clean it, qualify the probe on a "
+                  "reference sphere or replace the ball"),
+}
+
+
+def _probe_warnings(problem: Problem, tests: list[HypothesisTest]) -> list[str]:
+    out = []
+    for t in tests:
+        if t.significant:
+            what, advice = PROBE_ADVICE[t.subject]
+            out.append(f"{what} (F = {t.statistic:.3g} on {t.dof[0]} and {t.dof[1]} dof, "
+                       f"p = {_p(t.p)}): {advice}")
+    return out
 
 
 def warnings(problem: Problem, tests: dict) -> list[str]:
@@ -603,6 +668,7 @@ def warnings(problem: Problem, tests: dict) -> list[str]:
             out.append(f"residuals follow the moment of the arm's weight about its base "
                        f"(F = {t.statistic:.3g} on {t.dof[0]} and {t.dof[1]} dof, p = "
                        f"{_p(t.p)}): the mount or column tilts under the arm; {what}")
+    out += _probe_warnings(problem, tests.get("probe", []))
     for t in tests.get("artifacts", []):
         if t.significant:
             d = t.detail
