@@ -71,6 +71,11 @@ IN_SPAN = 1e-6
 #: is left of it is rounding, or the part of a direction the rank rule dropped from the model
 #: (a weakly identified parameter combination), and its F would be arbitrary
 NEAR_SPAN = 1e-3
+#: a candidate is tested only when the residuals have at least this many dof per column it
+#: uses: with fewer, the rest's variance is too poorly known and the F-test's tail is heavier
+#: than its nominal level (a 22-column ball form on 43 dof fired in 3 of 100 in-span cases at
+#: 0.36 %)
+DOF_PER_COLUMN = 3
 FAMILIES = ("chi2", "harmonics", "column", "drift", "mount", "probe", "artifacts")
 #: degrees of the monomials of the ball-form candidate (degrees 3 and 4 on the unit sphere
 #: span the spherical harmonics of degrees 0..4; 0 and 1, the radius and the probe's offset,
@@ -148,7 +153,7 @@ def holm(tests: list[HypothesisTest], level: float) -> list[HypothesisTest]:
 def f_test(space: ResidualSpace, X: np.ndarray):
     """(F, q, p, coefficients) of regressing the projected residuals on candidate columns
     ``X`` (m, k) (problem rows, unwhitened); None when the columns are in the model's span
-    or too many for the dof."""
+    or too many for the dof (fewer than DOF_PER_COLUMN dof per column)."""
     Xw = space.whiten(X)
     return f_test_projected(space, Xw, space.project_whitened(Xw))
 
@@ -164,7 +169,7 @@ def f_test_projected(space: ResidualSpace, Xw: np.ndarray, Xt: np.ndarray):
     if not good.any():
         return None
     q = int(good.sum())
-    if q >= space.dof:
+    if DOF_PER_COLUMN * q > space.dof:
         return None
     F, q, p, c = _f_statistic(space, U[:, good].T @ space.e, S[good], Vt[good])
     coef = np.zeros(Xw.shape[1])
@@ -201,7 +206,7 @@ def f_tests_projected(space: ResidualSpace, Xws: list, Xts: list, nws: list | No
         U, S, Vt = np.linalg.svd(Xt, full_matrices=False)
         whole = (nt > IN_SPAN * np.maximum(nw, 1e-300)).all(axis=1) & (
             S > np.maximum(1e-8 * S[:, :1], NEAR_SPAN * nw.max(axis=1, keepdims=True))
-        ).all(axis=1) & (S.shape[1] < space.dof)
+        ).all(axis=1) & (DOF_PER_COLUMN * S.shape[1] <= space.dof)
         every = np.ones(S.shape[1], dtype=bool)
         for g, n in enumerate(idx):  # U[g][:, every]: the layout f_test_projected has, same bits
             out[n] = (_f_statistic(space, U[g][:, every].T @ space.e, S[g], Vt[g][every])
@@ -603,8 +608,10 @@ def _drift_warnings(problem: Problem, tests: list[HypothesisTest]) -> list[str]:
 #: what each probe finding means and what to try
 PROBE_ADVICE = {
     "stylus bending": ("residuals follow the probe force's part across the stylus", "the "
-                       "stylus bends under the trigger force: use a shorter or stiffer stylus, "
-                       "or a model with the probe's compliance"),
+                       "stylus bends under the trigger force, or the joints have play (it also "
+                       "follows the approach direction; then chi2 and the mount or artifacts "
+                       "usually fire too): use a shorter or stiffer stylus or a model with the "
+                       "probe's compliance, and check the joints for play"),
     "ball form": ("residuals follow the contact direction on the probe ball", "the ball is "
                   "out of round (worn, damaged or dirty): clean it, qualify the probe on a "
                   "reference sphere or replace the ball"),
