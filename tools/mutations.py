@@ -336,6 +336,35 @@ MUTATIONS: tuple[Mutation, ...] = (
         "the real-data distance error in mm where um is printed (every held-out distance "
         "error 1000x too small: any spec would beat the peer)"),
     Mutation(
+        "diagnostics-level-per-family", "calib/analysis/diagnostics.py",
+        "    each = level / max(n_families, 1)  # Bonferroni over the families\n",
+        "    each = level\n",
+        ("tests/test_diagnostics.py::test_false_alarms_on_in_span_data_stay_at_the_level",),
+        "every family at the whole level again (some warning on about one adequate calibration "
+        "in four)"),
+    Mutation(
+        "near-span-directions-tested", "calib/analysis/diagnostics.py",
+        "NEAR_SPAN = 1e-3\n",
+        "NEAR_SPAN = 0.0\n",
+        ("tests/test_diagnostics.py::"
+         "test_a_candidate_direction_the_model_nearly_spans_is_not_tested",),
+        "directions a model nearly spans are F-tested (F = 5e15 fires the column and artifact "
+        "families after a ball form joins the model)"),
+    Mutation(
+        "stylus-candidate-along-the-normal", "calib/analysis/diagnostics.py",
+        '    across = n - s * np.einsum("ni,ni->n", s, n)[:, None]  # the force\'s part across it\n',
+        "    across = n  # the force's part across it\n",
+        ("tests/test_diagnostics.py::test_a_bending_stylus_and_an_out_of_round_ball_are_found",),
+        "the stylus candidate is a radius change (in the span: a bending stylus goes unnamed)"),
+    Mutation(
+        "closing-check-own-label", "sim/probing.py",
+        '    return [TouchTask(start + j, placement, j, t.label, "sphere", targets[j], normals[j],\n',
+        '    return [TouchTask(start + j, placement, j, t.label + "c", "sphere", targets[j], normals[j],\n',
+        ("tests/test_closing_check.py::"
+         "test_simulate_and_calibrate_with_a_closing_check_fits_one_centre",),
+        "the closing visit gets a centre of its own (the growth between the visits is absorbed "
+        "again)"),
+    Mutation(
         "drift-ignores-time-stamps", "calib/analysis/diagnostics.py",
         "    t = data.time_s\n",
         "    t = None\n",
