@@ -547,7 +547,7 @@ def diagnose(problem: Problem, u: np.ndarray, joint_sigma=None, *, level: float 
 
     ``level``: the family-wise level of all the diagnostics together; each of the F families
     that has a test runs at ``level / F``. chi2 is tested on the model as fitted; harmonics,
-    column, drift and mount together by forward selection (:func:`select`); the artifacts
+    column, drift, mount and probe together by forward selection (:func:`select`); the artifacts
     given what those found (their columns join the model), so one unmodelled error is
     reported once, by the family that names it best."""
     from .loao import exact_deleted
@@ -580,6 +580,11 @@ def _p(p: float) -> str:
     return f"{p:.1g}"
 
 
+def _f_clause(t: HypothesisTest) -> str:
+    """'F = ... on q and dof - q dof, p = ...' of an F-test."""
+    return f"F = {t.statistic:.3g} on {t.dof[0]} and {t.dof[1]} dof, p = {_p(t.p)}"
+
+
 def _spec_with_harmonics(problem: Problem, k: int) -> str:
     m = problem.model
     terms = [t for t in m.terms if not t.startswith("encoder")] + [f"encoder{k}"]
@@ -600,9 +605,9 @@ DRIFT_ADVICE = {
 
 def _drift_warnings(problem: Problem, tests: list[HypothesisTest]) -> list[str]:
     clock = "touch order" if problem.data.time_s is None else "time stamps"
-    return [f"residuals drift with the {clock}: {t.detail['what']} (F = {t.statistic:.3g} on "
-            f"{t.dof[0]} and {t.dof[1]} dof, p = {_p(t.p)}): the arm changed during the "
-            f"session; {DRIFT_ADVICE.get(t.subject, '')}" for t in tests if t.significant]
+    return [f"residuals drift with the {clock}: {t.detail['what']} ({_f_clause(t)}): the arm "
+            f"changed during the session; {DRIFT_ADVICE.get(t.subject, '')}"
+            for t in tests if t.significant]
 
 
 #: what each probe finding means and what to try
@@ -618,14 +623,9 @@ PROBE_ADVICE = {
 }
 
 
-def _probe_warnings(problem: Problem, tests: list[HypothesisTest]) -> list[str]:
-    out = []
-    for t in tests:
-        if t.significant:
-            what, advice = PROBE_ADVICE[t.subject]
-            out.append(f"{what} (F = {t.statistic:.3g} on {t.dof[0]} and {t.dof[1]} dof, "
-                       f"p = {_p(t.p)}): {advice}")
-    return out
+def _probe_warnings(tests: list[HypothesisTest]) -> list[str]:
+    return [f"{PROBE_ADVICE[t.subject][0]} ({_f_clause(t)}): {PROBE_ADVICE[t.subject][1]}"
+            for t in tests if t.significant]
 
 
 def warnings(problem: Problem, tests: dict) -> list[str]:
@@ -661,9 +661,8 @@ def warnings(problem: Problem, tests: dict) -> list[str]:
             what = ("try rpy+ (column tilt and scale)" if base in ("rpy", "dh", "mdh") else
                     "the column's straightness or its carriage's rotation varies along the "
                     "travel (no model term): map the column")
-            out.append(f"residuals vary with the travel of {t.detail['joint']} (F = "
-                       f"{t.statistic:.3g} on {t.dof[0]} and {t.dof[1]} dof, p = {_p(t.p)}): "
-                       f"the model lacks a column error; {what}")
+            out.append(f"residuals vary with the travel of {t.detail['joint']} "
+                       f"({_f_clause(t)}): the model lacks a column error; {what}")
     out += _drift_warnings(problem, tests.get("drift", []))
     for t in tests.get("mount", []):
         if t.significant:
@@ -673,9 +672,8 @@ def warnings(problem: Problem, tests: dict) -> list[str]:
                     if loaded else f"stiffen the mount, or the arm bends under its weight "
                                    f"(try a model with :{term})")
             out.append(f"residuals follow the moment of the arm's weight about its base "
-                       f"(F = {t.statistic:.3g} on {t.dof[0]} and {t.dof[1]} dof, p = "
-                       f"{_p(t.p)}): the mount or column tilts under the arm; {what}")
-    out += _probe_warnings(problem, tests.get("probe", []))
+                       f"({_f_clause(t)}): the mount or column tilts under the arm; {what}")
+    out += _probe_warnings(tests.get("probe", []))
     for t in tests.get("artifacts", []):
         if t.significant:
             d = t.detail

@@ -16,10 +16,10 @@ from collections import Counter
 
 import numpy as np
 
+from armcal.calib.analysis.diagnostics import FAMILIES
 from armcal.evaluation.reports.stats import percentile_ci, proportion_ci
 from armcal.evaluation.reports.tables import axes_label, group
 
-FAMILIES = ("chi2", "harmonics", "column", "drift", "mount", "probe", "artifacts")
 #: the variant other variants are compared with, and the held-out change that matters
 REFERENCE = "in-span"
 MATTERS = 0.20
