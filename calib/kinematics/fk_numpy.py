@@ -44,17 +44,7 @@ def is_fast(chain: Chain) -> bool:
 
 def sincos(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(sin x, cos x) elementwise, the arithmetic of :func:`calib.kinematics.trig.sincos`."""
-    k = np.rint(x * tc.TWO_OVER_PI)
-    r = (x - k * tc.PIO2_HI) - k * tc.PIO2_LO
-    z = r * r
-    v = z * r
-    ps = tc.S2 + z * (tc.S3 + z * (tc.S4 + z * (tc.S5 + z * tc.S6)))
-    sr = r + v * (tc.S1 + z * ps)
-    w2 = z * z
-    pc = z * (tc.C1 + z * (tc.C2 + z * tc.C3)) + w2 * w2 * (tc.C4 + z * (tc.C5 + z * tc.C6))
-    hz = 0.5 * z
-    w = 1.0 - hz
-    cr = w + (((1.0 - w) - hz) + z * pc)
+    k, sr, cr = tc.reduced(x)
     q = k.astype(np.int64) & 3
     odd = (q & 1) == 1
     s = np.where(odd, cr, sr)

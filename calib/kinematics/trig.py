@@ -36,23 +36,14 @@ import numpy as np
 from . import trig_constants as tc
 from .trig_constants import MAX_ARGUMENT  # noqa: F401 (part of this API)
 
+#: the reduction and kernels compiled (inlined into every caller, so loops still vectorise)
+_reduced = nb.njit(cache=True, inline="always")(tc.reduced)
+
 
 @nb.njit(cache=True, inline="always")
 def sincos(x):
     """(sin x, cos x) for |x| <= MAX_ARGUMENT, each within 1 ulp."""
-    k = np.rint(x * tc.TWO_OVER_PI)
-    r = (x - k * tc.PIO2_HI) - k * tc.PIO2_LO
-    z = r * r
-    # fdlibm __kernel_sin(r, 0)
-    v = z * r
-    ps = tc.S2 + z * (tc.S3 + z * (tc.S4 + z * (tc.S5 + z * tc.S6)))
-    sr = r + v * (tc.S1 + z * ps)
-    # fdlibm __kernel_cos(r, 0) (musl form, compensated 1 - z/2)
-    w2 = z * z
-    pc = z * (tc.C1 + z * (tc.C2 + z * tc.C3)) + w2 * w2 * (tc.C4 + z * (tc.C5 + z * tc.C6))
-    hz = 0.5 * z
-    w = 1.0 - hz
-    cr = w + (((1.0 - w) - hz) + z * pc)
+    k, sr, cr = _reduced(x)
     q = np.int64(k) & 3
     s = cr if (q & 1) == 1 else sr
     c = sr if (q & 1) == 1 else cr
