@@ -10,7 +10,13 @@ import pytest
 from scipy import stats
 
 from armcal.calib import get_model
-from armcal.calib.analysis.diagnostics import FAMILIES, HypothesisTest, diagnose, holm
+from armcal.calib.analysis.diagnostics import (
+    FAMILIES,
+    HypothesisTest,
+    diagnose,
+    holm,
+    visible_directions,
+)
 from armcal.calib.analysis.loao import exact_deleted
 from armcal.calib.analysis.residual_space import ResidualSpace
 from armcal.calib.io.data import ProbeData
@@ -317,7 +323,7 @@ def test_a_bending_stylus_and_an_out_of_round_ball_are_found():
     """Sphere touches whose probe centre is held off the rigid arm's by a stylus bending
     under a 1 N trigger force (3 um per N across the stylus: n - st (st.n)) or by a ball whose
     radius varies by a degree-3 zonal harmonic of the contact direction about the stylus
-    (4 um amplitude; on these 96 touches 2 um is not seen, with 22 columns against 75 dof):
+    (4 um amplitude; on these 96 touches 2 um is not seen, with ~20 directions against 75 dof):
     the probe family names the effect in >= 18 of 20 cases and not the other one in more
     than 2; on the same arms without it (test above) it is among the families held at the
     level."""
@@ -339,8 +345,33 @@ def test_a_bending_stylus_and_an_out_of_round_ball_are_found():
         assert named >= 18 and other <= 2, (name, named, other)
 
 
+def test_only_the_directions_the_probing_sees_well_are_kept():
+    """Three candidate columns out of the span, the third 0.05 of the others' norm: at a
+    fraction of 0.1 the kept combinations are the two strong directions (0.05^2 < 0.1), their
+    projections those of the strong columns (same span, same singular values); at 0.001 all
+    three are kept."""
+    s, nominal = _touches(300)
+    p, u = _fit(s, nominal)
+    space = ResidualSpace(p, u, SIGMA, 0.0)
+    rng = np.random.default_rng(7)
+    raw = rng.standard_normal((space.e.shape[0], 3))
+    strong = space.project_whitened(raw[:, :2])
+    faint = space.project_whitened(raw[:, 2:])
+    faint -= strong @ np.linalg.lstsq(strong, faint, rcond=None)[0]  # across the strong ones
+    scale = np.linalg.norm(strong, axis=0).min() / np.linalg.norm(faint) * 0.05
+    Xw = np.column_stack([strong, scale * faint])
+    kept = visible_directions(space, Xw, 0.1)
+    assert kept.shape[1] == 2
+    Kt = space.project_whitened(kept)
+    assert np.allclose(np.linalg.svd(Kt, compute_uv=False), np.linalg.svd(strong,
+                       compute_uv=False)[:2], rtol=1e-2)
+    residue = Kt - strong @ np.linalg.lstsq(strong, Kt, rcond=None)[0]
+    assert np.linalg.norm(residue) < 1e-2 * np.linalg.norm(Kt)
+    assert visible_directions(space, Xw, 1e-3).shape[1] == 3
+
+
 def test_a_candidate_direction_the_model_nearly_spans_is_not_tested():
-    """A 10 um ball form on 96 touches: once its 22 columns join the model, a column
+    """A 10 um ball form on 96 touches: once its ~20 directions join the model, a column
     candidate keeps one direction at 3e-5 of its norm, part of a parameter combination the
     rank rule left out of the model, where the fit's residual sits; testing it gave F = 5e15
     and fired the column and artifact families. Such directions (below NEAR_SPAN) are not

@@ -29,9 +29,9 @@ on an adequate model some warning appears with probability <= ``level``:
 - ``probe`` -- sphere touches only: the stylus bending under the trigger force (the
   displacement ``n - s (s.n)``, n the contact normal, s the stylus: the force's part across
   the stylus, one unknown compliance x force) and the probe ball's form (its radius varying
-  with the contact direction in the last joint's frame: monomials of degrees 3 and 4, which
-  span the spherical harmonics of degrees 0..4); F-tests; names a bending stylus or an
-  out-of-round ball.
+  with the contact direction in the last joint's frame: real spherical harmonics of degrees
+  2..4, their directions the probing sees well, :data:`BALL_FORM_VISIBLE`); F-tests; names a
+  bending stylus or an out-of-round ball.
 - ``artifacts`` -- leave one artifact out (its group: a sphere, a ball bar's two spheres, a
   fixed point): the linearised deleted residuals of its rows (Sherman-Morrison-Woodbury on its
   block of the hat matrix) and the F-test of a mean shift of those rows, (q_a, dof - q_a);
@@ -48,13 +48,13 @@ probability <= ``level``; ``tests/test_diagnostics.py`` measures it on in-span d
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import special
 
 from ..kinematics.chain import TRANS
+from ..linalg.spherical import real_harmonics
 from ..problem.residuals import Problem
 from ..terms.model import MAX_HARMONIC, MAX_HARMONIC_GENERAL
 from ..units import ARCSEC
@@ -77,10 +77,16 @@ NEAR_SPAN = 1e-3
 #: 0.36 %)
 DOF_PER_COLUMN = 3
 FAMILIES = ("chi2", "harmonics", "column", "drift", "mount", "probe", "artifacts")
-#: degrees of the monomials of the ball-form candidate (degrees 3 and 4 on the unit sphere
-#: span the spherical harmonics of degrees 0..4; 0 and 1, the radius and the probe's offset,
-#: are in every model)
-BALL_FORM_DEGREES = (3, 4)
+#: spherical-harmonic degrees of the ball-form candidate (0 and 1, the radius and the probe's
+#: offset, are in every model)
+BALL_FORM_DEGREES = (2, 3, 4)
+#: of the ball form's directions (right singular vectors of its columns, 1 um per harmonic
+#: coefficient, as the fitted model leaves them) those whose squared singular value is at
+#: least this fraction of the largest one's are tested. With independent, equally likely
+#: coefficients (the form model of models/ballform.py) a direction's expected noncentrality
+#: is its squared singular value: the faint ones add degrees of freedom and little signal
+#: (a sphere probed from one side sees its ball over a cap only)
+BALL_FORM_VISIBLE = 0.1
 #: 1 - leverage below which an artifact alone determines a direction (not cross-validated)
 LEVERAGE_ONE = 1e-6
 
@@ -464,12 +470,21 @@ def probe_candidates(space: ResidualSpace) -> list[Candidate]:
     across = n - s * np.einsum("ni,ni->n", s, n)[:, None]  # the force's part across it
     R, _, _ = base.chain.poses_after(params, p.data.joints, joint_ops(base.chain)[-1:])
     d = np.einsum("nji,nj->ni", R[0], -n)  # contact direction on the ball, last joint's frame
-    mono = [np.prod(d[:, list(e)], axis=1) for deg in BALL_FORM_DEGREES
-            for e in itertools.combinations_with_replacement(range(3), deg)]
-    form = n[:, :, None] * np.stack(mono, axis=1)[:, None, :]  # (N, 3, 25) radial
+    form = n[:, :, None] * (real_harmonics(d, BALL_FORM_DEGREES) * 1e-6)[:, None, :]  # (N, 3, 21)
     return [Candidate("probe", "stylus bending", space.whiten(space.touch_columns(
                 across[:, :, None]))),
-            Candidate("probe", "ball form", space.whiten(space.touch_columns(form)))]
+            Candidate("probe", "ball form", visible_directions(
+                space, space.whiten(space.touch_columns(form)), BALL_FORM_VISIBLE))]
+
+
+def visible_directions(space: ResidualSpace, Xw: np.ndarray, fraction: float) -> np.ndarray:
+    """(m', k') combinations of the whitened columns ``Xw`` (m', k) along the right singular
+    vectors of their projection whose squared singular value is at least ``fraction`` times
+    the largest one's (all of them when the projection is zero)."""
+    _, S, Vt = np.linalg.svd(space.project_whitened(Xw), full_matrices=False)
+    if not S[0] > 0:
+        return Xw
+    return Xw @ Vt[S**2 >= fraction * S[0] ** 2].T
 
 
 def known_weight_moment(chain, params: np.ndarray, joints: np.ndarray, loads):
