@@ -31,12 +31,26 @@ INTRO = (
     "5 %: each of the F families is tested at 5 % / F (Bonferroni), Holm-corrected within "
     "the family. On data the model spans, some warning should appear in at most 5 % of "
     "cases; on data with an error the model lacks that moves the held-out error, they should "
-    "fire.")
+    "fire. 'not tested': the family has no test on these data (the column family needs a "
+    "prismatic joint, the probe family sphere touches).")
 
 
 def _share(k: int, n: int) -> str:
     lo, hi = proportion_ci(k, n)
     return f"{k}/{n} [{100 * lo:.0f}, {100 * hi:.0f} %]" if n else "–"
+
+
+def _tested(record, family: str) -> bool:
+    """The family had a test in this calibration (its smallest p is recorded; results
+    written before ``min_p`` existed count as tested)."""
+    min_p = record["diagnostics"].get("min_p")
+    return min_p is None or min_p.get(family) is not None
+
+
+def _family_cell(recs, family: str) -> str:
+    if not any(_tested(r, family) for r in recs):
+        return "not tested"
+    return _share(sum(bool(r["diagnostics"]["fired"].get(family)) for r in recs), len(recs))
 
 
 def _top(recs) -> str:
@@ -60,8 +74,7 @@ def adequacy_table(records) -> str:
         cells = [r0.get("variant") or "-", axes_label(r0.get("axes", {})), r0["model"],
                  r0["method"], str(n),
                  _share(sum(bool(r["diagnostics"]["warnings"]) for r in recs), n)]
-        cells += [_share(sum(bool(r["diagnostics"]["fired"].get(f)) for r in recs), n)
-                  for f in FAMILIES]
+        cells += [_family_cell(recs, f) for f in FAMILIES]
         cells.append(_top(recs))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
