@@ -317,7 +317,7 @@ def select(space: ResidualSpace, families: dict[str, list[Candidate]], level: fl
         if winner is None or ratio[winner] > 1.0:
             break
         i, res = best[winner]
-        last[i] = _hypothesis(cands[i], space, res, True)
+        last[i] = _hypothesis(cands[i], space, res, True, projected[i])
         left.discard(i)
         space, Q = space.augmented(projected[i])
         projected = [X - Q @ (Q.T @ X) for X in projected]
@@ -325,12 +325,31 @@ def select(space: ResidualSpace, families: dict[str, list[Candidate]], level: fl
     return tests, space
 
 
-def _hypothesis(c: Candidate, space: ResidualSpace, res, significant: bool) -> HypothesisTest:
+def _hypothesis(c: Candidate, space: ResidualSpace, res, significant: bool,
+                Xt: np.ndarray | None = None) -> HypothesisTest:
+    """The test of ``c`` from its F-test result ``res``; with its projected columns ``Xt``
+    (m', k) an amplitude candidate also gets the amplitude's standard deviation."""
     F, q, pv, coef = res
     detail = dict(c.detail)
     if c.amplitude:
         detail["amplitude_arcsec"] = float(np.hypot(*coef[:2])) / ARCSEC
+        if Xt is not None:
+            detail["amplitude_sd_arcsec"] = _amplitude_sd(space, Xt, F, q, coef) / ARCSEC
     return HypothesisTest(c.family, c.subject, F, (q, space.dof - q), pv, detail, significant)
+
+
+def _amplitude_sd(space: ResidualSpace, Xt: np.ndarray, F: float, q: int,
+                  coef: np.ndarray) -> float:
+    """Standard deviation [rad] of hypot(coef[0], coef[1]) by the delta method: the
+    coefficients' covariance is s^2 (Xt' Xt)^+, s^2 the residuals' variance after the
+    candidate joins the model (rss / (dof - q + q F), from the F statistic)."""
+    a = np.hypot(*coef[:2])
+    if not a > 0:
+        return float("nan")
+    cov = space.rss / (space.dof - q + q * F) * np.linalg.pinv(Xt.T @ Xt)
+    g = np.zeros(len(coef))
+    g[:2] = coef[:2] / a
+    return float(np.sqrt(max(g @ cov @ g, 0.0)))
 
 
 def chi2_test(space: ResidualSpace) -> list[HypothesisTest]:
@@ -595,6 +614,13 @@ def _p(p: float) -> str:
     return f"{p:.1g}"
 
 
+def _amplitude(detail: dict) -> str:
+    """'4.1 +- 0.9"': a harmonic's fitted amplitude and its standard deviation [arcsec]."""
+    sd = detail.get("amplitude_sd_arcsec")
+    sd = f" ± {sd:.1g}" if sd is not None and np.isfinite(sd) else ""
+    return f"{detail['amplitude_arcsec']:.2g}{sd}\""
+
+
 def _f_clause(t: HypothesisTest) -> str:
     """'F = ... on q and dof - q dof, p = ...' of an F-test."""
     return f"F = {t.statistic:.3g} on {t.dof[0]} and {t.dof[1]} dof, p = {_p(t.p)}"
@@ -668,7 +694,7 @@ def warnings(problem: Problem, tests: dict) -> list[str]:
         if need > most:
             what += f" and an error map of this encoder (the encoder terms stop at {most})"
         out.append(f"residuals show harmonic {top.detail['harmonic']} of {joint} "
-                   f"({top.detail['amplitude_arcsec']:.2g}\", p = {_p(top.p)}{also}): "
+                   f"({_amplitude(top.detail)}, p = {_p(top.p)}{also}): "
                    f"the model lacks it; {what}")
     for t in tests.get("column", []):
         if t.significant:
