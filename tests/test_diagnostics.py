@@ -14,6 +14,7 @@ from armcal.calib.analysis.diagnostics import (
     FAMILIES,
     HypothesisTest,
     diagnose,
+    f_test_projected,
     holm,
     visible_directions,
 )
@@ -329,7 +330,7 @@ def test_a_bending_stylus_and_an_out_of_round_ball_are_found():
     """Sphere touches whose probe centre is held off the rigid arm's by a stylus bending
     under a 1 N trigger force (3 um per N across the stylus: n - st (st.n)) or by a ball whose
     radius varies by a degree-3 zonal harmonic of the contact direction about the stylus
-    (4 um amplitude; on these 96 touches 2 um is not seen, with ~20 directions against 75 dof):
+    (4 um amplitude; on these 96 touches 2 um is named in 2 of 20, 20 directions against 75 dof):
     the probe family names the effect in >= 18 of 20 cases and not the other one in more
     than 2; on the same arms without it (test above) it is among the families held at the
     level."""
@@ -377,11 +378,28 @@ def test_only_the_directions_the_probing_sees_well_are_kept():
 
 
 def test_a_candidate_direction_the_model_nearly_spans_is_not_tested():
-    """A 10 um ball form on 96 touches: once its ~20 directions join the model, a column
-    candidate keeps one direction at 3e-5 of its norm, part of a parameter combination the
-    rank rule left out of the model, where the fit's residual sits; testing it gave F = 5e15
-    and fired the column and artifact families. Such directions (below NEAR_SPAN) are not
-    tested: only chi2 and the probe family fire."""
+    """A candidate of two columns, one out of the span and one in it up to 3e-5 of its norm
+    along the fit's residual (what a parameter combination the rank rule left out of the
+    model looks like): the near-span direction (below NEAR_SPAN = 1e-3 of the largest column)
+    is not tested, so q = 1 and F is that of the other column. Tested, its F would be about
+    the residual's whole sum of squares over what is left (a ball form in the monomial basis
+    used before gave F = 5e15 this way and fired the column and artifact families)."""
+    s, nominal = _touches(300)
+    p, u = _fit(s, nominal)
+    space = ResidualSpace(p, u, SIGMA, 0.0)
+    rng = np.random.default_rng(5)
+    out = rng.standard_normal((space.e.shape[0], 1))
+    r = rng.standard_normal((space.e.shape[0], 1))
+    inside = r - space.project_whitened(r)  # in the model's span
+    e = space.e[:, None] / np.linalg.norm(space.e)
+    Xw = np.hstack([out, inside + 3e-5 * np.linalg.norm(inside) * e])
+    F, q, pv, _ = f_test_projected(space, Xw, space.project_whitened(Xw))
+    assert q == 1 and F < 30 and pv > 1e-4
+
+
+def test_a_ball_form_fires_only_chi2_and_the_probe_family():
+    """A 10 um ball form on 96 touches: once its directions join the model, nothing else is
+    left to fire (the column, drift and mount candidates' F stay below 1e3)."""
     def ball(n, st):
         c = np.einsum("ni,ni->n", st, n)
         return 1e-5 * (2.5 * c**3 - 1.5 * c)[:, None] * n

@@ -348,8 +348,8 @@ MUTATIONS: tuple[Mutation, ...] = (
         "NEAR_SPAN = 0.0\n",
         ("tests/test_diagnostics.py::"
          "test_a_candidate_direction_the_model_nearly_spans_is_not_tested",),
-        "directions a model nearly spans are F-tested (F = 5e15 fires the column and artifact "
-        "families after a ball form joins the model)"),
+        "directions a model nearly spans are F-tested (a direction in the span up to 3e-5 "
+        "along the residual gets q = 2 and an F of about the whole residual)"),
     Mutation(
         "stylus-candidate-along-the-normal", "calib/analysis/diagnostics.py",
         '    across = n - s * np.einsum("ni,ni->n", s, n)[:, None]  # the force\'s part across it\n',
