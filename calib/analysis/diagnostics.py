@@ -333,8 +333,9 @@ def _hypothesis(c: Candidate, space: ResidualSpace, res, significant: bool,
     detail = dict(c.detail)
     if c.amplitude:
         detail["amplitude_arcsec"] = float(np.hypot(*coef[:2])) / ARCSEC
-        if Xt is not None:
-            detail["amplitude_sd_arcsec"] = _amplitude_sd(space, Xt, F, q, coef) / ARCSEC
+        sd = _amplitude_sd(space, Xt, F, q, coef) if Xt is not None else float("nan")
+        if np.isfinite(sd):
+            detail["amplitude_sd_arcsec"] = sd / ARCSEC
     return HypothesisTest(c.family, c.subject, F, (q, space.dof - q), pv, detail, significant)
 
 
@@ -617,7 +618,7 @@ def _p(p: float) -> str:
 def _amplitude(detail: dict) -> str:
     """'4.1 +- 0.9"': a harmonic's fitted amplitude and its standard deviation [arcsec]."""
     sd = detail.get("amplitude_sd_arcsec")
-    sd = f" ± {sd:.1g}" if sd is not None and np.isfinite(sd) else ""
+    sd = "" if sd is None else f" ± {sd:.1g}"
     return f"{detail['amplitude_arcsec']:.2g}{sd}\""
 
 
