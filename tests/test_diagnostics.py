@@ -410,3 +410,30 @@ def test_a_ball_form_fires_only_chi2_and_the_probe_family():
         d = diagnose(p, u, SIGMA, harmonics=8)
         assert {f for f in FAMILIES if d.fired(f)} == {"chi2", "probe"}
         assert max(t.statistic for f in ("column", "drift", "mount") for t in d.tests[f]) < 1e3
+
+
+def test_the_known_mass_mount_columns_are_a_small_tilt_about_a_pivot():
+    """A mount of compliance c_x, c_y [rad / N m] about the base's x and y axes tilts the
+    arm by omega = (c_x M_x, c_y M_y, 0) about a pivot at height h on the base's z axis; the
+    probe moves by R(omega) (tip - h z) + h z - tip. To first order that is tilt_columns'
+    columns times (c_x, -c_x h, c_y, -c_y h), and with c_x = c_y the isotropic columns times
+    (c, -c h): both within 1e-4 of the exact rotation for tilts of about 1e-5 rad (the
+    second-order term)."""
+    from scipy.spatial.transform import Rotation
+
+    from armcal.calib.analysis.diagnostics import isotropic_tilt_columns, tilt_columns
+
+    rng = np.random.default_rng(11)
+    moment = rng.normal(0.0, 50.0, (30, 3))  # N m
+    tips = rng.uniform(-0.8, 0.8, (30, 3))  # m
+    h = 0.3
+    for cx, cy in ((2e-7, 1e-7), (1.5e-7, 1.5e-7)):
+        omega = moment * np.array([cx, cy, 0.0])
+        pivot = np.array([0.0, 0.0, h])
+        exact = Rotation.from_rotvec(omega).apply(tips - pivot) + pivot - tips
+        linear = tilt_columns(moment, tips) @ np.array([cx, -cx * h, cy, -cy * h])
+        scale = np.abs(exact).max()
+        assert np.abs(linear - exact).max() < 1e-4 * scale
+        if cx == cy:
+            iso = isotropic_tilt_columns(moment, tips) @ np.array([cx, -cx * h])
+            assert np.abs(iso - exact).max() < 1e-4 * scale

@@ -24,8 +24,9 @@ on an adequate model some warning appears with probability <= ``level``:
   the arm moving against the artifacts; F-tests; names a change during the session.
 - ``mount`` -- the arm tilting under its own weight's moment about its base (the moments of
   weights at the joints' origins and the probe, about a pivot on the base's axis; with the
-  model's mass model, a second candidate: the known links' weight moment, tilting about the
-  base's x and y axes); F-tests; names a compliant mount or column.
+  model's mass model, two more candidates: the known links' weight moment, tilting about the
+  base's x and y axes with a compliance each, and with one compliance for both, the isotropic
+  mount of a symmetric tripod); F-tests; names a compliant mount or column.
 - ``probe`` -- sphere touches only: the stylus bending under the trigger force (the
   displacement ``n - s (s.n)``, n the contact normal, s the stylus: the force's part across
   the stylus, one unknown compliance x force) and the probe ball's form (its radius varying
@@ -471,6 +472,9 @@ def mount_candidates(space: ResidualSpace) -> list[Candidate]:
     if known is not None:
         out.append(Candidate("mount", "weight moment, known masses",
                              space.whiten(space.touch_columns(tilt_columns(known, tips)))))
+        out.append(Candidate("mount", "weight moment, known masses, isotropic mount",
+                             space.whiten(space.touch_columns(isotropic_tilt_columns(known,
+                                                                                     tips)))))
     return out
 
 
@@ -535,6 +539,16 @@ def tilt_columns(moment: np.ndarray, tips: np.ndarray) -> np.ndarray:
         omega[:, a] = moment[:, a]
         cols += [np.cross(omega, tips), np.cross(omega, z)]
     return np.stack(cols, axis=2)
+
+
+def isotropic_tilt_columns(moment: np.ndarray, tips: np.ndarray) -> np.ndarray:
+    """(N, 3, 2) probe displacements of a mount whose tilt stiffness is the same about every
+    horizontal axis (a tripod's three symmetric feet, a round base): the tilt is the moment's
+    horizontal part times one unknown compliance, about a pivot on the base's z axis (its
+    height unknown: the tilt times the axis)."""
+    omega = moment * np.array([1.0, 1.0, 0.0])
+    return np.stack([np.cross(omega, tips), np.cross(omega, np.array([0.0, 0.0, 1.0]))],
+                    axis=2)
 
 
 def artifact_tests(space: ResidualSpace, deleted=None) -> list[HypothesisTest]:
