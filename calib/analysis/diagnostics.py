@@ -462,11 +462,8 @@ def mount_candidates(space: ResidualSpace) -> list[Candidate]:
     loads = p.model.loads
     g = np.array([0.0, 0.0, -1.0]) if loads is None else np.asarray(loads.gravity, float)
     g = g / max(np.linalg.norm(g), 1e-300)
-    cols = []
-    for X in [*origins, tips]:
-        omega = np.cross(X, g)  # (N, 3): the tilt per unit weight at X, up to the stiffness
-        cols += [np.cross(omega, tips), np.cross(omega, np.array([0.0, 0.0, 1.0]))]
-    V = np.stack(cols, axis=2)
+    # per weight at X, the tilt per unit weight (N, 3), up to the stiffness: cross(X, g)
+    V = np.concatenate([_tilt(np.cross(X, g), tips) for X in [*origins, tips]], axis=2)
     out = [Candidate("mount", "weight moment", space.whiten(space.touch_columns(V)))]
     known = known_weight_moment(base.chain, space.params[: base.n_params], p.data.joints, loads)
     if known is not None:
@@ -528,17 +525,23 @@ def known_weight_moment(chain, params: np.ndarray, joints: np.ndarray, loads):
     return np.einsum("l,lni->ni", loads.mass, np.cross(X, loads.gravity))
 
 
+def _tilt(omega: np.ndarray, tips: np.ndarray) -> np.ndarray:
+    """(N, 3, 2) probe displacements of a small tilt ``omega`` (N, 3) [rad] of the arm about a
+    pivot on the base's z axis: about the base origin, and the pivot height's part (the tilt
+    times the axis)."""
+    return np.stack([np.cross(omega, tips), np.cross(omega, np.array([0.0, 0.0, 1.0]))], axis=2)
+
+
 def tilt_columns(moment: np.ndarray, tips: np.ndarray) -> np.ndarray:
     """(N, 3, 4) probe displacements of a mount tilting about the base's x and y axes in
     proportion to the moment's x and y parts (N, 3) (two unknown compliances), about a pivot
     on the base's z axis (its height unknown: the tilt times the axis)."""
-    z = np.array([0.0, 0.0, 1.0])
     cols = []
     for a in (0, 1):
         omega = np.zeros_like(moment)
         omega[:, a] = moment[:, a]
-        cols += [np.cross(omega, tips), np.cross(omega, z)]
-    return np.stack(cols, axis=2)
+        cols.append(_tilt(omega, tips))
+    return np.concatenate(cols, axis=2)
 
 
 def isotropic_tilt_columns(moment: np.ndarray, tips: np.ndarray) -> np.ndarray:
@@ -546,9 +549,7 @@ def isotropic_tilt_columns(moment: np.ndarray, tips: np.ndarray) -> np.ndarray:
     horizontal axis (a tripod's three symmetric feet, a round base): the tilt is the moment's
     horizontal part times one unknown compliance, about a pivot on the base's z axis (its
     height unknown: the tilt times the axis)."""
-    omega = moment * np.array([1.0, 1.0, 0.0])
-    return np.stack([np.cross(omega, tips), np.cross(omega, np.array([0.0, 0.0, 1.0]))],
-                    axis=2)
+    return _tilt(moment * np.array([1.0, 1.0, 0.0]), tips)
 
 
 def artifact_tests(space: ResidualSpace, deleted=None) -> list[HypothesisTest]:
